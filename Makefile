@@ -1,0 +1,33 @@
+# The two set-up commands: `make test` and `make factory`. Each creates .venv if missing and installs everything.
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+PYTHON ?= python3.11
+FACTORY_DIR ?= .factory
+
+export OMP_NUM_THREADS ?= 1
+export PREFECT_SERVER_ANALYTICS_ENABLED := false
+export HF_HUB_OFFLINE := 1
+
+.PHONY: test factory install lint clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml requirements.lock deploy/install-system-deps.sh
+	bash deploy/install-system-deps.sh
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -c requirements.lock -e '.[test]'
+	touch $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest -q tests
+
+factory: $(STAMP)
+	$(VENV)/bin/opt2vla factory --out $(FACTORY_DIR)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check opt2vla schemas storage tasks flows tests
+
+clean:
+	rm -rf $(FACTORY_DIR) .pytest_cache

@@ -1,0 +1,1 @@
+"""The Unitree G1: one model for MuJoCo and Pinocchio."""

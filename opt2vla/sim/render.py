@@ -1,0 +1,53 @@
+"""Chest-camera and overview rendering through ``mujoco.Renderer`` with fast visual settings.
+
+On CPU-only machines OpenGL is Mesa's llvmpipe: the default shadow map (4096^2), reflections and multisampling cost
+about 10x (2-3.5 fps vs ~37 fps at 320x240), so they are turned off.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from opt2vla.robot.model import CHEST_CAMERA, CHEST_CAMERA_RESOLUTION
+
+_SLOW_FLAGS = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_SKYBOX)
+
+
+def use_fast_visuals(model: mujoco.MjModel) -> None:
+    model.vis.quality.shadowsize = 0
+    model.vis.quality.offsamples = 0
+
+
+def fast_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
+    """A ``mujoco.Renderer`` with shadows, reflections, skybox and multisampling off."""
+    use_fast_visuals(model)
+    renderer = mujoco.Renderer(model, height=height, width=width)
+    for flag in _SLOW_FLAGS:
+        renderer.scene.flags[flag] = False
+    return renderer
+
+
+class CameraRenderer:
+    """Renders one camera of a model into a reused uint8 (H, W, 3) buffer."""
+
+    def __init__(self, model: mujoco.MjModel, camera: str = CHEST_CAMERA,
+                 resolution: tuple[int, int] = CHEST_CAMERA_RESOLUTION):
+        width, height = resolution
+        self.camera = model.camera(camera).id
+        self.renderer = fast_renderer(model, width, height)
+        self.frame = np.empty((height, width, 3), dtype=np.uint8)
+
+    def render(self, data: mujoco.MjData) -> np.ndarray:
+        """The current image (the returned buffer is overwritten by the next call)."""
+        self.renderer.update_scene(data, camera=self.camera)
+        return self.renderer.render(out=self.frame)
+
+    def close(self) -> None:
+        self.renderer.close()
+
+    def __enter__(self) -> CameraRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,132 @@
+"""What every skill scene shares: the robot on a floor, lights, an overview camera, and a common way to apply
+scene parameters to model fields (so one compiled model serves every parameter set, and a batch of simulations can
+hold one parameter set each)."""
+
+from __future__ import annotations
+
+import copy
+import functools
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from typing import ClassVar
+
+import mujoco
+import numpy as np
+from pydantic import BaseModel
+
+from opt2vla.robot import model as robot
+from opt2vla.skills.appearance import COLOURS, add_materials, material_name
+
+FieldAccess = Callable[[str], np.ndarray]
+"""Returns the writable array of a model field (``MjModel`` attribute name) for one simulation."""
+OVERVIEW_CAMERA = "overview"
+SCENE_CONTYPE = robot.SCENE_COLLISION_BITS
+
+
+def model_fields(model: mujoco.MjModel) -> FieldAccess:
+    return lambda name: getattr(model, name)
+
+
+def add_static_box(
+    body: mujoco.MjsBody, name: str, half_size: tuple[float, float, float], pos: tuple[float, float, float],
+    collide: bool = True,
+) -> mujoco.MjsGeom:
+    return body.add_geom(
+        name=name,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=half_size,
+        pos=pos,
+        contype=SCENE_CONTYPE if collide else 0,
+        conaffinity=SCENE_CONTYPE if collide else 0,
+        friction=[0.8, 0.005, 0.0001],
+    )
+
+
+def base_scene_spec() -> mujoco.MjSpec:
+    """The G1 standing on a floor, lit, with a third-person overview camera."""
+    spec = robot.build_robot_spec()
+    spec.modelname = "g1_scene"
+    spec.visual.quality.shadowsize = 0
+    spec.visual.quality.offsamples = 0
+    spec.visual.headlight.ambient = [0.3, 0.3, 0.3]
+    spec.visual.headlight.diffuse = [0.45, 0.45, 0.45]
+    floor = spec.add_material(name="floor", rgba=[0.42, 0.44, 0.46, 1.0])
+    spec.worldbody.add_geom(
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], material=floor.name,
+        contype=SCENE_CONTYPE, conaffinity=SCENE_CONTYPE,
+    )
+    eye, target = np.array([1.2, -2.0, 1.45]), np.array([0.3, 0.0, 0.75])
+    forward = target - eye
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    spec.worldbody.add_camera(
+        name=OVERVIEW_CAMERA, pos=eye, quat=robot.camera_quat(right, np.cross(right, forward)), fovy=45.0
+    )
+    return spec
+
+
+class Skill(ABC):
+    """A manipulation skill: its scene (built once, parameters applied to model fields) and its success test."""
+
+    name: ClassVar[str]
+    params_type: ClassVar[type[BaseModel]]
+    appearances: ClassVar[tuple]
+
+    @abstractmethod
+    def add_objects(self, spec: mujoco.MjSpec) -> None:
+        """Add the skill's fixed and movable objects at their nominal placement."""
+
+    @abstractmethod
+    def apply(self, params: BaseModel, field: FieldAccess) -> None:
+        """Write one parameter set into model fields (body placement, masses, materials)."""
+
+    def appearance_names(self) -> set[str]:
+        names: set[str] = set()
+        for entry in self.appearances:
+            names.update((entry,) if isinstance(entry, str) else entry)
+        return names
+
+    def build_spec(self) -> mujoco.MjSpec:
+        spec = base_scene_spec()
+        spec.modelname = f"g1_{self.name}"
+        add_materials(spec, self.appearance_names())
+        self.add_objects(spec)
+        return spec
+
+    @functools.cached_property
+    def nominal_model(self) -> mujoco.MjModel:
+        return self.build_spec().compile()
+
+    def make_model(self, params: BaseModel) -> mujoco.MjModel:
+        """A model of this scene with ``params`` applied (a copy; the nominal model is compiled once)."""
+        model = copy.copy(self.nominal_model)
+        self.apply(params, model_fields(model))
+        return model
+
+    def default_params(self) -> BaseModel:
+        return self.params_type()
+
+    # helpers shared by the skills -------------------------------------------------------------------------------
+    def set_material(self, field: FieldAccess, geom_names: tuple[str, ...], appearance: str) -> None:
+        model = self.nominal_model
+        mat_id = model.material(material_name(appearance)).id
+        rgba = COLOURS.get(appearance, (1.0, 1.0, 1.0, 1.0))
+        for geom in geom_names:
+            gid = model.geom(geom).id
+            field("geom_matid")[gid] = mat_id
+            field("geom_rgba")[gid] = rgba
+
+    def set_body_pos(self, field: FieldAccess, body: str, pos: np.ndarray) -> None:
+        field("body_pos")[self.nominal_model.body(body).id] = pos
+
+    def set_free_body_pose(self, field: FieldAccess, body: str, pos: np.ndarray) -> None:
+        """Initial position of a free body (its ``qpos0``; reset starts from ``qpos0``)."""
+        model = self.nominal_model
+        adr = model.jnt_qposadr[model.body(body).jntadr[0]]
+        field("qpos0")[adr : adr + 3] = pos
+
+    def set_body_mass(self, field: FieldAccess, body: str, mass_kg: float) -> None:
+        model = self.nominal_model
+        bid = model.body(body).id
+        nominal = model.body_mass[bid]
+        field("body_mass")[bid] = mass_kg
+        field("body_inertia")[bid] = model.body_inertia[bid] * (mass_kg / nominal)
