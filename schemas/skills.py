@@ -29,8 +29,8 @@ PICKUP_APPEARANCES: tuple[tuple[str, str], ...] = (
 """(table, box) colours of the box_pickup scene."""
 PICKUP_BOX_MASSES_KG: tuple[float, ...] = (0.5, 1.0, 2.0)
 
-NOMINAL_WIPE_TABLE_HEIGHT_M = 0.74
-NOMINAL_PICKUP_TABLE_HEIGHT_M = 0.70
+NOMINAL_WIPE_TABLE_HEIGHT_M = 0.67
+NOMINAL_PICKUP_TABLE_HEIGHT_M = 0.66
 TABLE_HEIGHT_RANGE_M = (0.60, 0.85)
 """Table heights the G1 can work at from its standing pose (hands reach down to about 0.6 m, up to 0.85 m)."""
 

@@ -55,11 +55,12 @@ JOINT_MOTOR: dict[str, str] = {
     **{f"{s}_wrist_roll_joint": "5020" for s in HANDS},
     **{f"{s}_{j}_joint": "4010" for s in HANDS for j in ("wrist_pitch", "wrist_yaw")},
 }
-PD_NATURAL_FREQUENCY_HZ: dict[str, float] = {"legs": 35.0, "waist": 25.0, "arms": 10.0}
-"""Natural frequency per joint group. The arms use mjlab's 10 Hz: compliant, so the policy regulates contact force
-through the PD set-points (the paper's inner PD loop). The legs need more: a PD-only stand is an inverted pendulum
-whose ankle-knee-hip series stiffness must exceed m g h (about 220 N m/rad for G1), and 10 Hz gives 57 at the ankles
-(mjlab's gains rely on a balancing policy); at 35 Hz the series stiffness is about 350 N m/rad."""
+PD_NATURAL_FREQUENCY_HZ: dict[str, float] = {"legs": 35.0, "waist": 25.0, "arms": 20.0}
+"""Natural frequency per joint group. mjlab uses 10 Hz everywhere, with a balancing policy in the loop. Here the PD
+loop alone must hold the stance: a PD-only stand is an inverted pendulum whose ankle-knee-hip series stiffness must
+exceed m g h (about 220 N m/rad for G1); 10 Hz gives 57 N m/rad at the ankles, 35 Hz about 350 in series. The arms
+stay compliant (the policy regulates contact force through the PD set-points, the paper's inner PD loop) but stiff
+enough that gravity sags the hands by about 2 cm rather than 8 cm at 10 Hz."""
 PD_DAMPING_RATIO = 2.0
 
 
@@ -86,17 +87,18 @@ def pd_gains(
     return kp, kd
 
 
-# Default standing pose: knees slightly bent (a manipulation stance), elbows bent, hands in front of the torso.
+# Default standing pose: knees slightly bent (a manipulation stance), forearms nearly horizontal (elbow 0 is a
+# horizontal forearm, positive flexes it down), so the hands start above the tables (lowest hand point 0.726 m).
 DEFAULT_JOINT_POS: dict[str, float] = {
     **{f"{s}_hip_pitch_joint": -0.20 for s in HANDS},
     **{f"{s}_knee_joint": 0.42 for s in HANDS},
     **{f"{s}_ankle_pitch_joint": -0.23 for s in HANDS},
-    "left_shoulder_pitch_joint": -0.30,
-    "right_shoulder_pitch_joint": -0.30,
+    "left_shoulder_pitch_joint": 0.0,
+    "right_shoulder_pitch_joint": 0.0,
     "left_shoulder_roll_joint": 0.20,
     "right_shoulder_roll_joint": -0.20,
-    "left_elbow_joint": 1.20,
-    "right_elbow_joint": 1.20,
+    "left_elbow_joint": 0.30,
+    "right_elbow_joint": 0.30,
 }
 DEFAULT_BASE_HEIGHT_M = 0.778
 """Pelvis height at which the default pose stands with the foot spheres touching the floor."""

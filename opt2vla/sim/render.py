@@ -11,7 +11,7 @@ import numpy as np
 
 from opt2vla.robot.model import CHEST_CAMERA, CHEST_CAMERA_RESOLUTION
 
-_SLOW_FLAGS = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_SKYBOX)
+_SLOW_FLAGS = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION)
 
 
 def use_fast_visuals(model: mujoco.MjModel) -> None:
@@ -20,7 +20,7 @@ def use_fast_visuals(model: mujoco.MjModel) -> None:
 
 
 def fast_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
-    """A ``mujoco.Renderer`` with shadows, reflections, skybox and multisampling off."""
+    """A ``mujoco.Renderer`` with shadows, reflections and multisampling off."""
     use_fast_visuals(model)
     renderer = mujoco.Renderer(model, height=height, width=width)
     for flag in _SLOW_FLAGS:

@@ -50,12 +50,14 @@ def base_scene_spec() -> mujoco.MjSpec:
     spec.visual.quality.offsamples = 0
     spec.visual.headlight.ambient = [0.3, 0.3, 0.3]
     spec.visual.headlight.diffuse = [0.45, 0.45, 0.45]
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.55, 0.62, 0.70], rgb2=[0.18, 0.2, 0.24], width=64, height=384)
     floor = spec.add_material(name="floor", rgba=[0.42, 0.44, 0.46, 1.0])
     spec.worldbody.add_geom(
         name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], material=floor.name,
         contype=SCENE_CONTYPE, conaffinity=SCENE_CONTYPE,
     )
-    eye, target = np.array([1.2, -2.0, 1.45]), np.array([0.3, 0.0, 0.75])
+    eye, target = np.array([-1.0, -1.3, 1.75]), np.array([0.4, 0.0, 0.7])  # over the right shoulder
     forward = target - eye
     right = np.cross(forward, [0.0, 0.0, 1.0])
     spec.worldbody.add_camera(

@@ -14,12 +14,12 @@ from schemas.skills import SHELF_APPEARANCES, ShelfPushParams
 
 SHELF_X_M = 0.45
 SHELF_HALF_DEPTH_M = 0.20
-BOARD_TOP_Z_M = 0.80
+BOARD_TOP_Z_M = 0.68
 INNER_HALF_WIDTH_M = 0.30
 WALL_HALF_THICKNESS_M = 0.015
 WALL_HALF_HEIGHT_M = 0.20
 BOX_HALF_M = np.array([0.06, 0.06, 0.06])
-BOX_NOMINAL_XY_M = np.array([0.36, -0.12])
+BOX_NOMINAL_XY_M = np.array([0.36, -0.04])
 GAP_BAND_M = (-0.005, 0.00001)
 SHELF_GEOMS = ("shelf_board", "shelf_right_wall", "shelf_left_wall", "shelf_back_wall", "shelf_top", "shelf_base")
 
