@@ -6,7 +6,7 @@ import json
 import os
 import sys
 import tempfile
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -31,7 +31,7 @@ app.add_typer(bench_app, name="bench")
 console = Console(stderr=True, soft_wrap=True)
 
 
-class View(str, Enum):
+class View(StrEnum):
     chest = "chest"
     overview = "overview"
 
