@@ -1,0 +1,1 @@
+"""Prefect flows: one per factory stage, and ``factory`` chaining them."""

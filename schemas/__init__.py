@@ -1,0 +1,1 @@
+"""Typed records: stage and preset configs, scene parameters, artifact table schemas."""

@@ -1,0 +1,1 @@
+"""Prefect tasks: thin wrappers that call ``opt2vla`` and read and write artifacts through ``storage``."""
