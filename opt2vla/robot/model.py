@@ -5,8 +5,8 @@ Edits made at load time (the wheel's files are never copied or changed):
 * the free joint is renamed ``root_joint`` (Crocoddyl finds the floating base by that name);
 * physics at 1 kHz; the 29 position actuators become motor-derived PD loops (``u = kp (q_cmd - q) - kd qdot``),
   evaluated inside every physics step and clipped to the joints' ``actuatorfrcrange`` torque limits;
-* a box collider per rubber hand (the hands are visual meshes only), sized to the mesh, and a palm site whose +z axis
-  is the outward palm normal;
+* a box collider per rubber hand (the hands are visual meshes only), sized to the mesh, and sites on the palm and on
+  the back of the hand whose +z axes are those faces' outward normals;
 * per-palm contact-normal-force sensing: a contact sensor on each hand collider reporting the contact-frame force of
   up to ``PALM_CONTACT_SLOTS`` contacts; the normal components summed are the palm force;
 * a 320x240 chest camera on the torso looking at the workspace in front of the robot;
@@ -106,16 +106,15 @@ def _add_hand_collider_and_palm_site(spec: mujoco.MjSpec, side: str) -> None:
         rgba=[0.9, 0.5, 0.2, 0.3],
     )
     sign = _palm_normal_axis(side)
-    palm_y = center[1] + sign * half[1]
-    # Site frame: z = outward palm normal (+-y of the hand body), x = along the fingers (hand body x).
-    z_axis = np.array([0.0, float(sign), 0.0])
-    x_axis = np.array([1.0, 0.0, 0.0])
-    y_axis = np.cross(z_axis, x_axis)
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, np.column_stack([x_axis, y_axis, z_axis]).ravel())
-    body.add_site(
-        name=f"{side}_palm", pos=[center[0], palm_y, center[2]], quat=quat, size=[0.01, 0.01, 0.01], group=4
-    )
+    # Sites on the palm face and on the back of the hand; each site's +z axis is that face's outward normal and its
+    # x axis runs along the fingers (the hand body's x).
+    for name, face_sign in ((f"{side}_palm", sign), (f"{side}_hand_back", -sign)):
+        z_axis = np.array([0.0, float(face_sign), 0.0])
+        x_axis = np.array([1.0, 0.0, 0.0])
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, np.column_stack([x_axis, np.cross(z_axis, x_axis), z_axis]).ravel())
+        body.add_site(name=name, pos=[center[0], center[1] + face_sign * half[1], center[2]], quat=quat,
+                      size=[0.01, 0.01, 0.01], group=4)
 
 
 def camera_quat(image_right: np.ndarray, image_up: np.ndarray) -> np.ndarray:

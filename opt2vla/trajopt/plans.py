@@ -1,0 +1,162 @@
+"""The phase plans of the three skills: where the hands go, when they touch, and what force they exert.
+
+Forces are those the surface exerts on the hand (world frame). Positions come from the scene geometry of
+``opt2vla.skills`` so that the reference library and the simulated scenes agree.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from opt2vla.skills import box_pickup, shelf_push
+from opt2vla.trajopt.problem import HandContact, Phase, PositionPath, RotationPath
+from opt2vla.trajopt.robot import TrajOptRobot
+from schemas.skills import BoxPickupParams, ShelfPushParams, WipeParams
+
+GRAVITY_M_S2 = 9.81
+
+
+def face_rotation(fingers: tuple[float, float, float], normal: tuple[float, float, float]) -> np.ndarray:
+    """Orientation of a hand face (a site frame: x along the fingers, z the face's outward normal)."""
+    x, z = np.asarray(fingers, dtype=float), np.asarray(normal, dtype=float)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+FORWARD = (1.0, 0.0, 0.0)
+PALM_DOWN = face_rotation(FORWARD, (0.0, 0.0, -1.0))
+PALM_FACING = {"left": face_rotation(FORWARD, (0.0, -1.0, 0.0)), "right": face_rotation(FORWARD, (0.0, 1.0, 0.0))}
+"""Palms facing each other across a box."""
+BACK_FACING_RIGHT = face_rotation(FORWARD, (0.0, -1.0, 0.0))
+
+WIPE_STROKE_HALF_M = 0.05
+WIPE_STROKE_PERIOD_S = 1.2
+WIPE_STROKES = 2
+WIPE_CENTER_XY_M = np.array([0.40, -0.16])
+PICKUP_LIFT_M = 0.10
+SHELF_BOX_FRICTION = 0.8
+
+
+def min_jerk(start: np.ndarray, end: np.ndarray, duration_s: float) -> PositionPath:
+    start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+
+    def path(t: float) -> np.ndarray:
+        s = min(max(t / duration_s, 0.0), 1.0)
+        return start + (end - start) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+
+    return path
+
+
+def hold(point: np.ndarray) -> PositionPath:
+    point = np.asarray(point, dtype=float)
+    return lambda t: point
+
+
+def fixed(rotation: np.ndarray) -> RotationPath:
+    return lambda t: rotation
+
+
+def turn(start: np.ndarray, end: np.ndarray, duration_s: float) -> RotationPath:
+    """Slerp from ``start`` to ``end`` with a min-jerk time law (no orientation jump at the start of a phase)."""
+    q0, q1 = pin.Quaternion(start), pin.Quaternion(end)
+
+    def path(t: float) -> np.ndarray:
+        s = min(max(t / duration_s, 0.0), 1.0)
+        return q0.slerp(10 * s**3 - 15 * s**4 + 6 * s**5, q1).matrix()
+
+    return path
+
+
+def _default_hands(robot: TrajOptRobot, faces: dict[str, str] | None = None) -> dict[str, pin.SE3]:
+    """Where each hand's tracked face (default: palm) is at the default pose."""
+    placements = robot.frame_placements(robot.x0[: robot.model.nq])
+    faces = faces or {}
+    return {s: placements[f"{s}_{faces.get(s, 'palm')}"] for s in ("left", "right")}
+
+
+def wipe_plan(robot: TrajOptRobot, params: WipeParams, force_n: float, stroke_angle_deg: float = 0.0) -> list[Phase]:
+    """Approach above the table, press the right palm down at ``force_n``, stroke back and forth along the
+    (rotated) forward axis while pressing."""
+    home = _default_hands(robot)
+    top = params.table_height_m
+    center = np.array([*WIPE_CENTER_XY_M, top])
+    direction = np.array([np.cos(np.radians(stroke_angle_deg)), np.sin(np.radians(stroke_angle_deg)), 0.0])
+    press = HandContact(np.array([0.0, 0.0, force_n]), axis=np.array([0.0, 0.0, 1.0]), ramp_s=0.4)
+
+    def stroke(t: float) -> np.ndarray:
+        return center + WIPE_STROKE_HALF_M * np.sin(2 * np.pi * t / WIPE_STROKE_PERIOD_S) * direction
+
+    left = hold(home["left"].translation)
+    rot = {"right": fixed(PALM_DOWN)}
+    return [
+        Phase("approach", 1.0, {"left": left, "right": min_jerk(home["right"].translation, center + [0, 0, 0.05], 1.0)},
+              {"right": turn(home["right"].rotation, PALM_DOWN, 1.0)}),
+        Phase("descend", 0.4, {"left": left, "right": min_jerk(center + [0, 0, 0.05], center, 0.4)}, rot),
+        Phase("press", 0.4, {"left": left, "right": hold(center)}, rot, {"right": press}),
+        Phase("stroke", WIPE_STROKES * WIPE_STROKE_PERIOD_S, {"left": left, "right": stroke}, rot,
+              {"right": HandContact(press.force_n, axis=press.axis)}),
+    ]
+
+
+def pickup_plan(robot: TrajOptRobot, params: BoxPickupParams, force_n: float) -> list[Phase]:
+    """Both palms to the box sides, squeeze at ``force_n`` per hand, lift 10 cm carrying the box, hold."""
+    home = _default_hands(robot)
+    half = box_pickup.BOX_HALF_M
+    box = np.array([*(box_pickup.BOX_NOMINAL_XY_M + [params.box_offset_x_m, params.box_offset_y_m]),
+                    params.table_height_m + half[2]])
+    side_sign = {"left": 1.0, "right": -1.0}
+    grasp = {s: box + [0.0, side_sign[s] * half[1], 0.0] for s in side_sign}
+    pre = {s: grasp[s] + [0.0, side_sign[s] * 0.05, 0.03] for s in side_sign}
+    lifted = {s: grasp[s] + [0.0, 0.0, PICKUP_LIFT_M] for s in side_sign}
+    squeeze = {s: HandContact(np.array([0.0, side_sign[s] * force_n, 0.0]), np.array([0.0, side_sign[s], 0.0]),
+                              ramp_s=0.4) for s in side_sign}
+    steady = {s: HandContact(c.force_n, c.axis) for s, c in squeeze.items()}
+
+    def each(make: Callable[[str], PositionPath]) -> dict[str, PositionPath]:
+        return {s: make(s) for s in side_sign}
+
+    facing = {s: fixed(PALM_FACING[s]) for s in side_sign}
+    mass = params.box_mass_kg
+    return [
+        Phase("approach", 1.2, each(lambda s: min_jerk(home[s].translation, pre[s], 1.2)),
+              {s: turn(home[s].rotation, PALM_FACING[s], 1.2) for s in side_sign}),
+        Phase("close", 0.4, each(lambda s: min_jerk(pre[s], grasp[s], 0.4)), facing),
+        Phase("squeeze", 0.6, each(lambda s: hold(grasp[s])), facing, squeeze),
+        Phase("lift", 1.0, each(lambda s: min_jerk(grasp[s], lifted[s], 1.0)), facing, steady, carried_mass_kg=mass),
+        Phase("hold", 2.0, each(lambda s: hold(lifted[s])), facing, steady, carried_mass_kg=mass),
+    ]
+
+
+def required_grasp_force_n(mass_kg: float, friction: float) -> float:
+    """Smallest squeeze per hand whose friction carries half the box's weight (the paper's per-mass ranges)."""
+    return mass_kg * GRAVITY_M_S2 / (2 * friction)
+
+
+def shelf_plan(robot: TrajOptRobot, params: ShelfPushParams, force_n: float) -> list[Phase]:
+    """The back of the right hand against the box's left face, push the box to the right wall (against the box's
+    friction on the board), then press it against the wall at ``force_n``."""
+    faces = {"right": "back"}
+    home = _default_hands(robot, faces)
+    half = shelf_push.BOX_HALF_M
+    box = np.array([*(shelf_push.BOX_NOMINAL_XY_M + [params.box_offset_x_m, params.box_offset_y_m]),
+                    shelf_push.BOARD_TOP_Z_M + half[2]])
+    touch = box + [0.0, half[1], 0.0]
+    pre = touch + [0.0, 0.05, 0.04]
+    at_wall = touch + [0.0, shelf_push.RIGHT_WALL.inner_y_m + half[1] - box[1], 0.0]
+    push_force = np.array([0.0, SHELF_BOX_FRICTION * params.box_mass_kg * GRAVITY_M_S2, 0.0])
+    axis = np.array([0.0, 1.0, 0.0])
+    left = hold(home["left"].translation)
+    rot = {"right": fixed(BACK_FACING_RIGHT)}
+    push_s = 1.5
+    return [
+        Phase("approach", 1.2, {"left": left, "right": min_jerk(home["right"].translation, pre, 1.2)},
+              {"right": turn(home["right"].rotation, BACK_FACING_RIGHT, 1.2)}, hand_faces=faces),
+        Phase("contact", 0.4, {"left": left, "right": min_jerk(pre, touch, 0.4)}, rot, hand_faces=faces),
+        Phase("push", push_s, {"left": left, "right": min_jerk(touch, at_wall, push_s)}, rot,
+              {"right": HandContact(push_force, axis, face="back", moving=True, ramp_s=0.2)}, faces),
+        Phase("hold", 2.0, {"left": left, "right": hold(at_wall)}, rot,
+              {"right": HandContact(np.array([0.0, force_n, 0.0]), axis, face="back", ramp_s=0.5,
+                                    ramp_from_n=push_force)}, faces),
+    ]

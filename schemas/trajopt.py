@@ -1,0 +1,36 @@
+"""Configuration of the whole-body trajectory optimization (weights are named, units in the names)."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class CostWeights(BaseModel):
+    """Weights of the TO cost terms (the paper's Q, R, Q_f and the constraint penalties)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    hand_position: float = Field(1e3, gt=0, description="palm position tracking, per m^2")
+    hand_orientation: float = Field(1e2, ge=0, description="palm orientation tracking, per rad^2")
+    contact_force: float = Field(1e2, gt=0, description="prescribed hand contact force, per N^2")
+    state: float = Field(1.0, gt=0, description="posture regularization towards the default state")
+    base_orientation: float = Field(10.0, ge=0, description="extra weight on the base orientation")
+    velocity: float = Field(1.0, ge=0, description="velocity regularization")
+    torque: float = Field(1.0, ge=0, description="torque regularization, per (u / u_limit)^2")
+    friction_cone: float = Field(1e3, ge=0, description="friction/wrench cone barrier")
+    joint_limits: float = Field(1e4, ge=0, description="joint-limit barrier")
+    terminal_velocity: float = Field(10.0, ge=0, description="extra weight on velocities at the last knot")
+
+
+class TrajOptConfig(BaseModel):
+    """Solver settings shared by every skill."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    knot_dt_s: float = Field(0.04, gt=0.005, le=0.1, description="time between knots (s)")
+    max_iterations: int = Field(60, ge=1, le=1000)
+    convergence_tolerance: float = Field(1e-4, gt=0, description="solver stopping criterion (expected improvement)")
+    hand_friction: float = Field(1.0, gt=0, le=2, description="friction coefficient assumed at the palms")
+    foot_friction: float = Field(0.6, gt=0, le=2, description="friction coefficient assumed at the feet")
+    contact_gains: tuple[float, float] = Field((0.0, 20.0), description="Baumgarte gains (Kp, Kd) of hand contacts")
+    weights: CostWeights = CostWeights()
