@@ -17,7 +17,8 @@ class CostWeights(BaseModel):
     base_orientation: float = Field(10.0, ge=0, description="extra weight on the base orientation")
     velocity: float = Field(1.0, ge=0, description="velocity regularization")
     torque: float = Field(1.0, ge=0, description="torque regularization, per (u / u_limit)^2")
-    friction_cone: float = Field(1e3, ge=0, description="friction/wrench cone barrier")
+    friction_cone: float = Field(1e4, ge=0, description="friction/wrench cone barrier")
+    com: float = Field(1e3, ge=0, description="horizontal centre of mass over its standing position, per m^2")
     joint_limits: float = Field(1e4, ge=0, description="joint-limit barrier")
     terminal_velocity: float = Field(10.0, ge=0, description="extra weight on velocities at the last knot")
 
@@ -29,7 +30,7 @@ class TrajOptConfig(BaseModel):
 
     knot_dt_s: float = Field(0.04, gt=0.005, le=0.1, description="time between knots (s)")
     max_iterations: int = Field(60, ge=1, le=1000)
-    convergence_tolerance: float = Field(1e-4, gt=0, description="solver stopping criterion (expected improvement)")
+    convergence_tolerance: float = Field(0.1, gt=0, description="solver stopping criterion (expected improvement)")
     hand_friction: float = Field(1.0, gt=0, le=2, description="friction coefficient assumed at the palms")
     foot_friction: float = Field(0.6, gt=0, le=2, description="friction coefficient assumed at the feet")
     contact_gains: tuple[float, float] = Field((0.0, 20.0), description="Baumgarte gains (Kp, Kd) of hand contacts")

@@ -80,6 +80,7 @@ class ProblemBuilder:
         placements = robot.frame_placements(robot.x0[: robot.model.nq])
         self.foot_placements = {s: placements[f"{s}_foot"] for s in robot.foot_frames}
         self.u_limits = robot.torque_limits
+        self.com0 = pin.centerOfMass(robot.model, robot.model.createData(), robot.x0[: robot.model.nq])
 
     # contacts --------------------------------------------------------------------------------------------------
     def _contacts(self, r: TrajOptRobot, phase: Phase, t: float) -> crocoddyl.ContactModelMultiple:
@@ -118,6 +119,9 @@ class ProblemBuilder:
                 r.state, crocoddyl.ActivationModelWeightedQuad(1.0 / self.u_limits**2),
                 crocoddyl.ResidualModelControl(r.state, nu)), w.torque)
         costs.addCost("joint_limits", self._joint_limit_cost(r), w.joint_limits)
+        costs.addCost("com", crocoddyl.CostModelResidual(
+            r.state, crocoddyl.ActivationModelWeightedQuad(np.array([1.0, 1.0, 0.0])),
+            crocoddyl.ResidualModelCoMPosition(r.state, self.com0, nu)), w.com)
         for side in r.palm_frames:
             frame = r.hand_frame(side, phase.face(side))
             costs.addCost(f"{side}_palm_position", crocoddyl.CostModelResidual(

@@ -1,0 +1,205 @@
+"""Solve a skill plan, extract the trajectory, and judge it.
+
+Warm starts: the trajectories of one scene differ only in the prescribed force, so the library solves them in
+order of force, each initialized from the previous solution (continuation); the first starts from the default
+state held still with feet-only static torques.
+
+The continuation is made exact for the dynamics by :func:`retarget_forces`: with the feet and hands in rigid
+contact, adding ``-J_h^T df - J_f^T df_f`` to the torques (``df_f`` chosen so that the floating base feels no
+extra wrench) leaves every acceleration unchanged and shifts the hand forces by exactly ``df``. The warm start is
+then a feasible trajectory with the new forces, and the solver only trades off posture and torque.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import crocoddyl
+import numpy as np
+import pinocchio as pin
+
+from opt2vla.trajopt.problem import Phase, ProblemBuilder
+from opt2vla.trajopt.robot import TrajOptRobot
+from schemas.trajopt import TrajOptConfig
+
+EE_FRAMES = ("left_palm", "right_palm", "left_foot", "right_foot")
+HANDS = ("left", "right")
+
+
+@dataclass
+class Trajectory:
+    """A solved trajectory, one entry per knot (N + 1 states, N controls; the last control repeats)."""
+
+    t_s: np.ndarray  # (K,)
+    phase: list[str]  # (K,)
+    q: np.ndarray  # (K, nq) Pinocchio layout
+    v: np.ndarray  # (K, nv)
+    u: np.ndarray  # (K, 29)
+    hand_force_n: np.ndarray  # (K, 2) normal force on each hand's contact face (0 without contact)
+    hand_force_ref_n: np.ndarray  # (K, 2) prescribed normal force
+    hand_in_contact: np.ndarray  # (K, 2) bool
+    foot_wrench: np.ndarray  # (K, 2, 6) world-aligned contact wrench at each foot
+    ee_pos: np.ndarray  # (K, 4, 3) left palm, right palm, left foot, right foot
+    solve_s: float = 0.0
+    iterations: int = 0
+    converged: bool = False
+    cost: float = 0.0
+    verdict: dict = field(default_factory=dict)
+
+    @property
+    def warm_start(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        xs = [np.concatenate([q, v]) for q, v in zip(self.q, self.v, strict=True)]
+        return xs, list(self.u[:-1])
+
+
+def solve_plan(robot: TrajOptRobot, config: TrajOptConfig, phases: list[Phase],
+               warm: Trajectory | None = None) -> Trajectory:
+    problem, labels = ProblemBuilder(robot, config).build(phases)
+    if warm is not None and len(warm.t_s) == problem.T + 1:
+        xs, us = warm.warm_start
+        us = retarget_forces(robot, warm, _reference_forces(labels, phases), phases, labels)
+    else:
+        model0 = problem.runningModels[0]
+        u0 = model0.quasiStatic(model0.createData(), robot.x0)
+        xs, us = [robot.x0] * (problem.T + 1), [u0] * problem.T
+    solver = crocoddyl.SolverBoxFDDP(problem)
+    solver.th_stop = config.convergence_tolerance
+    start = time.perf_counter()
+    converged = solver.solve(xs, us, config.max_iterations, warm is not None, 1e-9)
+    elapsed = time.perf_counter() - start
+    trajectory = _extract(robot, problem, solver, labels, phases)
+    trajectory.solve_s, trajectory.iterations = elapsed, int(solver.iter)
+    trajectory.converged, trajectory.cost = bool(converged), float(solver.cost)
+    trajectory.verdict = judge(robot, config, problem, solver, trajectory)
+    return trajectory
+
+
+def _phase_times(labels: list[tuple[str, float]]) -> list[tuple[str, float]]:
+    starts: dict[str, float] = {}
+    for name, t in labels:
+        starts.setdefault(name, t)
+    return [(name, t - starts[name]) for name, t in labels]
+
+
+def _reference_forces(labels: list[tuple[str, float]], phases: list[Phase]) -> np.ndarray:
+    """Prescribed normal force per knot and hand (K, 2)."""
+    by_name = {p.name: p for p in phases}
+    ref = np.zeros((len(labels), 2))
+    for k, (name, t) in enumerate(_phase_times(labels)):
+        for i, side in enumerate(HANDS):
+            contact = by_name[name].contacts.get(side)
+            if contact is not None:
+                ref[k, i] = float(contact.axis @ contact.force_at(t))
+    return ref
+
+
+def retarget_forces(robot: TrajOptRobot, warm: Trajectory, new_ref: np.ndarray, phases: list[Phase],
+                    labels: list[tuple[str, float]]) -> list[np.ndarray]:
+    """Torques that realize ``warm``'s motion with the hand forces shifted to ``new_ref`` (see the module doc)."""
+    by_name = {p.name: p for p in phases}
+    model = robot.model
+    data = model.createData()
+    us = [u.copy() for u in warm.u[:-1]]
+    for k, (name, _) in enumerate(labels[:-1]):
+        phase = by_name[name]
+        delta = new_ref[k] - warm.hand_force_ref_n[k]
+        if not phase.contacts or not np.any(delta):
+            continue
+        r = robot.carrying(phase.carried_mass_kg)
+        pin.computeJointJacobians(r.model, data, warm.q[k])
+        pin.updateFramePlacements(r.model, data)
+        generalized = np.zeros(model.nv)
+        for i, side in enumerate(HANDS):
+            contact = phase.contacts.get(side)
+            if contact is None:
+                continue
+            jac = pin.getFrameJacobian(r.model, data, r.hand_frame(side, contact.face), pin.LOCAL_WORLD_ALIGNED)
+            generalized += (contact.axis @ jac[:3]) * delta[i]
+        feet = np.vstack([pin.getFrameJacobian(r.model, data, f, pin.LOCAL_WORLD_ALIGNED)
+                          for f in r.foot_frames.values()])
+        foot_delta = np.linalg.lstsq(feet[:, :6].T, -generalized[:6], rcond=None)[0]
+        generalized += feet.T @ foot_delta
+        us[k] = us[k] - generalized[6:]
+    return us
+
+
+def _extract(robot: TrajOptRobot, problem: crocoddyl.ShootingProblem, solver: crocoddyl.SolverBoxFDDP,
+             labels: list[tuple[str, float]], phases: list[Phase]) -> Trajectory:
+    nq = robot.model.nq
+    xs, us = np.array(solver.xs), np.array(solver.us)
+    n = len(xs)
+    hand_force, hand_ref = np.zeros((n, 2)), np.zeros((n, 2))
+    in_contact = np.zeros((n, 2), dtype=bool)
+    foot = np.zeros((n, 2, 6))
+    reference = _reference_forces(labels, phases)
+    for k, data in enumerate(problem.runningDatas):
+        contacts = data.differential.multibody.contacts.contacts.todict()
+        for i, side in enumerate(HANDS):
+            key = f"{side}_palm"
+            if key in contacts:
+                in_contact[k, i] = True
+                hand_force[k, i] = contacts[key].f.linear[2]  # 1D contact: along the surface normal
+                hand_ref[k, i] = reference[k, i]
+        for i, side in enumerate(HANDS):
+            foot[k, i] = contacts[f"{side}_foot"].f.vector
+    hand_force[-1], hand_ref[-1], in_contact[-1], foot[-1] = hand_force[-2], hand_ref[-2], in_contact[-2], foot[-2]
+    pin_data = robot.model.createData()
+    ee = np.zeros((n, 4, 3))
+    frame_ids = [robot.model.getFrameId(f) for f in EE_FRAMES]
+    for k, x in enumerate(xs):
+        pin.framesForwardKinematics(robot.model, pin_data, x[:nq])
+        ee[k] = [pin_data.oMf[f].translation for f in frame_ids]
+    return Trajectory(
+        t_s=np.array([t for _, t in labels]),
+        phase=[name for name, _ in labels],
+        q=xs[:, :nq],
+        v=xs[:, nq:],
+        u=np.vstack([us, us[-1:]]),
+        hand_force_n=hand_force,
+        hand_force_ref_n=hand_ref,
+        hand_in_contact=in_contact,
+        foot_wrench=foot,
+        ee_pos=ee,
+    )
+
+
+def judge(robot: TrajOptRobot, config: TrajOptConfig, problem: crocoddyl.ShootingProblem,
+          solver: crocoddyl.SolverBoxFDDP, traj: Trajectory, max_force_error_n: float = 0.5) -> dict:
+    """The validation verdict: solver convergence, dynamics residual, friction and torque margins, force error,
+    joint limits; ``valid`` and, when invalid, the ``reason``."""
+    problem.calc(solver.xs, solver.us)
+    residual = max(
+        float(np.abs(m.state.diff(d.xnext, x)).max())
+        for m, d, x in zip(problem.runningModels, problem.runningDatas, list(solver.xs)[1:], strict=True)
+    )
+    torque_margin = float(1.0 - np.abs(traj.u / robot.torque_limits).max())
+    q_joints = traj.q[:, 7:]
+    lo, hi = robot.model.lowerPositionLimit[7:], robot.model.upperPositionLimit[7:]
+    joint_margin = float(np.minimum(q_joints - lo, hi - q_joints).min())
+    normal = traj.foot_wrench[:, :, 2]
+    tangential = np.linalg.norm(traj.foot_wrench[:, :, :2], axis=-1)
+    foot_friction_margin = float((config.foot_friction * normal - tangential).min())
+    contact = traj.hand_in_contact
+    force_error = float(np.abs(traj.hand_force_n - traj.hand_force_ref_n)[contact].max()) if contact.any() else 0.0
+    verdict = {
+        "converged": traj.converged,
+        "dynamics_residual": residual,
+        "torque_margin": torque_margin,
+        "joint_limit_margin_rad": joint_margin,
+        "foot_friction_margin_n": foot_friction_margin,
+        "min_foot_normal_force_n": float(normal.min()),
+        "max_hand_force_error_n": force_error,
+    }
+    checks = {
+        "not converged": traj.converged,
+        "dynamics residual above 1e-6": residual <= 1e-6,
+        "torque limit exceeded": torque_margin >= -1e-9,
+        "joint limit exceeded": joint_margin >= -1e-3,
+        "foot slips or lifts (friction cone)": foot_friction_margin >= 0.0 and normal.min() > 0.0,
+        f"hand force error above {max_force_error_n} N": force_error <= max_force_error_n,
+    }
+    failed = [reason for reason, ok in checks.items() if not ok]
+    verdict["valid"] = not failed
+    verdict["reason"] = "; ".join(failed)
+    return verdict
