@@ -24,6 +24,8 @@ from opt2vla.trajopt.robot import TrajOptRobot
 from schemas.trajopt import TrajOptConfig
 
 EE_FRAMES = ("left_palm", "right_palm", "left_foot", "right_foot")
+GRAVITY_M_S2 = 9.81
+FRICTION_TOLERANCE_N = 0.01  # the cone barrier lets forces touch the cone's surface to within solver precision
 HANDS = ("left", "right")
 
 
@@ -71,7 +73,7 @@ def solve_plan(robot: TrajOptRobot, config: TrajOptConfig, phases: list[Phase],
     trajectory = _extract(robot, problem, solver, labels, phases)
     trajectory.solve_s, trajectory.iterations = elapsed, int(solver.iter)
     trajectory.converged, trajectory.cost = bool(converged), float(solver.cost)
-    trajectory.verdict = judge(robot, config, problem, solver, trajectory)
+    trajectory.verdict = judge(robot, config, problem, solver, trajectory, phases)
     return trajectory
 
 
@@ -165,9 +167,10 @@ def _extract(robot: TrajOptRobot, problem: crocoddyl.ShootingProblem, solver: cr
 
 
 def judge(robot: TrajOptRobot, config: TrajOptConfig, problem: crocoddyl.ShootingProblem,
-          solver: crocoddyl.SolverBoxFDDP, traj: Trajectory, max_force_error_n: float = 0.5) -> dict:
-    """The validation verdict: solver convergence, dynamics residual, friction and torque margins, force error,
-    joint limits; ``valid`` and, when invalid, the ``reason``."""
+          solver: crocoddyl.SolverBoxFDDP, traj: Trajectory, phases: list[Phase],
+          max_force_error_n: float = 0.5) -> dict:
+    """The validation verdict: solver convergence, dynamics residual, friction (feet; grip of a carried box) and
+    torque margins, force error, joint limits; ``valid`` and, when invalid, the ``reason``."""
     problem.calc(solver.xs, solver.us)
     residual = max(
         float(np.abs(m.state.diff(d.xnext, x)).max())
@@ -180,6 +183,12 @@ def judge(robot: TrajOptRobot, config: TrajOptConfig, problem: crocoddyl.Shootin
     normal = traj.foot_wrench[:, :, 2]
     tangential = np.linalg.norm(traj.foot_wrench[:, :, :2], axis=-1)
     foot_friction_margin = float((config.foot_friction * normal - tangential).min())
+    carried = {p.name: p.carried_mass_kg for p in phases}
+    grip_margin = min(
+        (config.hand_friction * float(traj.hand_force_n[k].min()) - carried[name] * GRAVITY_M_S2 / 2
+         for k, name in enumerate(traj.phase) if carried[name] > 0),
+        default=float("inf"),
+    )
     contact = traj.hand_in_contact
     force_error = float(np.abs(traj.hand_force_n - traj.hand_force_ref_n)[contact].max()) if contact.any() else 0.0
     verdict = {
@@ -189,6 +198,7 @@ def judge(robot: TrajOptRobot, config: TrajOptConfig, problem: crocoddyl.Shootin
         "joint_limit_margin_rad": joint_margin,
         "foot_friction_margin_n": foot_friction_margin,
         "min_foot_normal_force_n": float(normal.min()),
+        "grip_friction_margin_n": grip_margin,
         "max_hand_force_error_n": force_error,
     }
     checks = {
@@ -196,7 +206,8 @@ def judge(robot: TrajOptRobot, config: TrajOptConfig, problem: crocoddyl.Shootin
         "dynamics residual above 1e-6": residual <= 1e-6,
         "torque limit exceeded": torque_margin >= -1e-9,
         "joint limit exceeded": joint_margin >= -1e-3,
-        "foot slips or lifts (friction cone)": foot_friction_margin >= 0.0 and normal.min() > 0.0,
+        "foot slips or lifts (friction cone)": foot_friction_margin >= -FRICTION_TOLERANCE_N and normal.min() > 0.0,
+        "grip cannot carry the box (friction cone)": grip_margin >= -FRICTION_TOLERANCE_N,
         f"hand force error above {max_force_error_n} N": force_error <= max_force_error_n,
     }
     failed = [reason for reason, ok in checks.items() if not ok]

@@ -1,0 +1,174 @@
+"""The reference library: every (scene, force) case of a skill's grid solved, judged and tabulated.
+
+Cases of one scene form a group solved in order of force with warm starts; groups are independent (the unit of
+parallel work). Output: one row per knot (the library table) and one row per trajectory (the stats table).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import pyarrow as pa
+from pydantic import BaseModel
+
+from opt2vla.trajopt import plans
+from opt2vla.trajopt.robot import trajopt_robot
+from opt2vla.trajopt.solve import Trajectory, solve_plan
+from schemas.skills import BoxPickupParams, ShelfPushParams, WipeParams
+from schemas.to_generation import PICKUP_MIN_FORCE_N, ToGenerationConfig
+from schemas.trajopt import TrajOptConfig
+
+
+@dataclass(frozen=True)
+class Case:
+    skill: str
+    scene: BaseModel
+    force_n: float
+    stroke_angle_deg: float = 0.0
+
+    @property
+    def scene_json(self) -> str:
+        return self.scene.model_dump_json()
+
+    @property
+    def trajectory_id(self) -> str:
+        key = json.dumps([self.skill, self.scene.model_dump(), self.force_n, self.stroke_angle_deg], sort_keys=True)
+        return f"{self.skill}-{hashlib.sha256(key.encode()).hexdigest()[:12]}"
+
+    def phases(self) -> list:
+        robot = trajopt_robot()
+        if self.skill == "wipe":
+            return plans.wipe_plan(robot, self.scene, self.force_n, self.stroke_angle_deg)
+        if self.skill == "shelf_push":
+            return plans.shelf_plan(robot, self.scene, self.force_n)
+        return plans.pickup_plan(robot, self.scene, self.force_n)
+
+
+def case_groups(config: ToGenerationConfig) -> list[list[Case]]:
+    """The grid as groups of cases sharing a scene, each sorted by force."""
+    grid, skill = config.grid, config.skill
+    groups: list[list[Case]] = []
+    if skill == "wipe":
+        for height in grid.table_heights_m:
+            for angle in grid.stroke_angles_deg:
+                scene = WipeParams(table_height_m=height)
+                groups.append([Case(skill, scene, f, angle) for f in sorted(grid.forces_n)])
+    elif skill == "shelf_push":
+        for dx, dy in grid.box_offsets_m:
+            scene = ShelfPushParams(box_offset_x_m=dx, box_offset_y_m=dy)
+            groups.append([Case(skill, scene, f) for f in sorted(grid.forces_n)])
+    else:
+        for mass in grid.masses_kg:
+            least = PICKUP_MIN_FORCE_N.get(mass, 0.0)
+            for dx, dy in grid.box_offsets_m:
+                scene = BoxPickupParams(box_mass_kg=mass, box_offset_x_m=dx, box_offset_y_m=dy)
+                forces = sorted(f for f in grid.forces_n if f >= least)
+                if forces:
+                    groups.append([Case(skill, scene, f) for f in forces])
+    return groups
+
+
+def solve_group(cases: list[Case], solver: TrajOptConfig) -> list[tuple[Case, Trajectory]]:
+    """Solve one group in order of force, each case warm-started from the previous one."""
+    robot = trajopt_robot()
+    out: list[tuple[Case, Trajectory]] = []
+    previous: Trajectory | None = None
+    for case in cases:
+        trajectory = solve_plan(robot, solver, case.phases(), warm=previous)
+        out.append((case, trajectory))
+        if trajectory.verdict["valid"]:
+            previous = trajectory
+    return out
+
+
+KNOT_SCHEMA = pa.schema([
+    ("trajectory_id", pa.string()),
+    ("skill", pa.string()),
+    ("target_force_n", pa.float64()),
+    ("scene_json", pa.string()),
+    ("stroke_angle_deg", pa.float64()),
+    ("knot", pa.int32()),
+    ("t_s", pa.float64()),
+    ("phase", pa.string()),
+    ("q", pa.list_(pa.float64())),
+    ("v", pa.list_(pa.float64())),
+    ("u", pa.list_(pa.float64())),
+    ("hand_force_n", pa.list_(pa.float64(), 2)),
+    ("hand_force_ref_n", pa.list_(pa.float64(), 2)),
+    ("hand_in_contact", pa.list_(pa.bool_(), 2)),
+    ("foot_wrench", pa.list_(pa.float64(), 12)),
+    ("ee_pos", pa.list_(pa.float64(), 12)),
+])
+"""One row per knot of a valid trajectory. q, v are Pinocchio's layout (base xyz, quaternion xyzw, 29 joints);
+hand forces are (left, right) normal forces on the contact face; ee_pos is left palm, right palm, left foot, right
+foot (x, y, z each); foot wrenches are world-aligned (force, torque) per foot."""
+
+STATS_SCHEMA = pa.schema([
+    ("trajectory_id", pa.string()),
+    ("skill", pa.string()),
+    ("target_force_n", pa.float64()),
+    ("scene_json", pa.string()),
+    ("stroke_angle_deg", pa.float64()),
+    ("valid", pa.bool_()),
+    ("reason", pa.string()),
+    ("converged", pa.bool_()),
+    ("iterations", pa.int32()),
+    ("solve_s", pa.float64()),
+    ("cost", pa.float64()),
+    ("n_knots", pa.int32()),
+    ("dynamics_residual", pa.float64()),
+    ("torque_margin", pa.float64()),
+    ("joint_limit_margin_rad", pa.float64()),
+    ("foot_friction_margin_n", pa.float64()),
+    ("min_foot_normal_force_n", pa.float64()),
+    ("grip_friction_margin_n", pa.float64()),
+    ("max_hand_force_error_n", pa.float64()),
+])
+
+
+def knot_rows(case: Case, traj: Trajectory) -> Iterator[dict]:
+    for k in range(len(traj.t_s)):
+        yield {
+            "trajectory_id": case.trajectory_id, "skill": case.skill, "target_force_n": case.force_n,
+            "scene_json": case.scene_json, "stroke_angle_deg": case.stroke_angle_deg, "knot": k,
+            "t_s": float(traj.t_s[k]), "phase": traj.phase[k], "q": traj.q[k].tolist(), "v": traj.v[k].tolist(),
+            "u": traj.u[k].tolist(), "hand_force_n": traj.hand_force_n[k].tolist(),
+            "hand_force_ref_n": traj.hand_force_ref_n[k].tolist(), "hand_in_contact": traj.hand_in_contact[k].tolist(),
+            "foot_wrench": traj.foot_wrench[k].ravel().tolist(), "ee_pos": traj.ee_pos[k].ravel().tolist(),
+        }
+
+
+def stats_row(case: Case, traj: Trajectory) -> dict:
+    v = traj.verdict
+    return {
+        "trajectory_id": case.trajectory_id, "skill": case.skill, "target_force_n": case.force_n,
+        "scene_json": case.scene_json, "stroke_angle_deg": case.stroke_angle_deg, "valid": v["valid"],
+        "reason": v["reason"], "converged": traj.converged, "iterations": traj.iterations, "solve_s": traj.solve_s,
+        "cost": traj.cost, "n_knots": len(traj.t_s),
+        **{k: v[k] for k in ("dynamics_residual", "torque_margin", "joint_limit_margin_rad", "foot_friction_margin_n",
+                             "min_foot_normal_force_n", "grip_friction_margin_n", "max_hand_force_error_n")},
+    }
+
+
+def tables(results: list[tuple[Case, Trajectory]]) -> tuple[pa.Table, pa.Table]:
+    """The library table (valid trajectories only) and the stats table (all of them)."""
+    knots = [row for case, traj in results if traj.verdict["valid"] for row in knot_rows(case, traj)]
+    stats = [stats_row(case, traj) for case, traj in results]
+    return pa.Table.from_pylist(knots, schema=KNOT_SCHEMA), pa.Table.from_pylist(stats, schema=STATS_SCHEMA)
+
+
+def summary_stats(stats: pa.Table) -> dict:
+    solve = np.asarray(stats.column("solve_s").to_pylist())
+    valid = np.asarray(stats.column("valid").to_pylist())
+    return {
+        "trajectories": int(len(valid)),
+        "valid": int(valid.sum()),
+        "converged_valid_fraction": float(valid.mean()) if len(valid) else 0.0,
+        "median_solve_s": float(np.median(solve)) if len(solve) else 0.0,
+        "p95_solve_s": float(np.percentile(solve, 95)) if len(solve) else 0.0,
+        "max_hand_force_error_n": float(max(stats.column("max_hand_force_error_n").to_pylist(), default=0.0)),
+    }
