@@ -33,5 +33,7 @@ class TrajOptConfig(BaseModel):
     convergence_tolerance: float = Field(0.1, gt=0, description="solver stopping criterion (expected improvement)")
     hand_friction: float = Field(1.0, gt=0, le=2, description="friction coefficient assumed at the palms")
     foot_friction: float = Field(0.6, gt=0, le=2, description="friction coefficient assumed at the feet")
-    contact_gains: tuple[float, float] = Field((0.0, 20.0), description="Baumgarte gains (Kp, Kd) of hand contacts")
+    contact_gains: tuple[float, float] = Field(
+        (100.0, 20.0), description="Baumgarte gains (Kp, Kd) holding a hand face on its contact surface or moving with it"
+    )
     weights: CostWeights = CostWeights()

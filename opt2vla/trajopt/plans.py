@@ -155,7 +155,7 @@ def shelf_plan(robot: TrajOptRobot, params: ShelfPushParams, force_n: float) -> 
               {"right": turn(home["right"].rotation, BACK_FACING_RIGHT, 1.2)}, hand_faces=faces),
         Phase("contact", 0.4, {"left": left, "right": min_jerk(pre, touch, 0.4)}, rot, hand_faces=faces),
         Phase("push", push_s, {"left": left, "right": min_jerk(touch, at_wall, push_s)}, rot,
-              {"right": HandContact(push_force, axis, face="back", moving=True, ramp_s=0.2)}, faces),
+              {"right": HandContact(push_force, axis, face="back", ramp_s=0.2)}, faces),
         Phase("hold", 2.0, {"left": left, "right": hold(at_wall)}, rot,
               {"right": HandContact(np.array([0.0, force_n, 0.0]), axis, face="back", ramp_s=0.5,
                                     ramp_from_n=push_force)}, faces),

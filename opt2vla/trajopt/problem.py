@@ -26,20 +26,19 @@ PositionPath = Callable[[float], np.ndarray]
 """Maps time within the phase (s) to a world position (m)."""
 RotationPath = Callable[[float], np.ndarray]
 """Maps time within the phase (s) to a world orientation (3x3)."""
-MOVING_CONTACT_GAINS = (100.0, 20.0)
 FOOT_HALF_SIZE_M = (0.06, 0.025)  # conservative support rectangle around the ankle (spheres at -5/+12 cm, +-2.5 cm)
 
 
 @dataclass(frozen=True)
 class HandContact:
-    """A hand in contact: the force the surface exerts on the palm (world frame, N), the surface normal (the
-    direction of the normal force on the palm), whether the contact point moves, and a linear force ramp from
-    ``ramp_from_n`` over ``ramp_s`` at the start of the phase."""
+    """A hand in contact: the force the surface exerts on the hand face (world frame, N), the surface normal (the
+    direction of the normal force on the hand), and a linear force ramp from ``ramp_from_n`` over ``ramp_s`` at the
+    start of the phase. The contact holds the face at its path's position along the normal (Baumgarte
+    stabilization), so a moving path (pushing) drags the contact along."""
 
     force_n: np.ndarray
     axis: np.ndarray
     face: str = "palm"  # the hand face in contact: "palm" or "back"
-    moving: bool = False
     ramp_s: float = 0.0
     ramp_from_n: np.ndarray | None = None
 
@@ -93,7 +92,7 @@ class ProblemBuilder:
         for side, contact in phase.contacts.items():
             frame = r.hand_frame(side, contact.face)
             target = phase.hand_paths[side](t)
-            gains = np.array(MOVING_CONTACT_GAINS if contact.moving else self.config.contact_gains)
+            gains = np.array(self.config.contact_gains)
             model = crocoddyl.ContactModel1D(r.state, frame, float(contact.axis @ target), pin.LOCAL_WORLD_ALIGNED,
                                              _rotation_to_axis(contact.axis), nu, gains)
             contacts.addContact(f"{side}_palm", model)

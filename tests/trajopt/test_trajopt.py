@@ -1,0 +1,92 @@
+"""Whole-body TO on the G1: solutions are dynamically feasible, hit the prescribed forces, and are judged."""
+
+import numpy as np
+import pytest
+
+from opt2vla.trajopt import plans
+from opt2vla.trajopt.library import Case, case_groups, solve_group, summary_stats, tables
+from opt2vla.trajopt.problem import ProblemBuilder
+from opt2vla.trajopt.robot import trajopt_robot
+from opt2vla.trajopt.solve import _reference_forces, retarget_forces
+from schemas.skills import BoxPickupParams, WipeParams
+from schemas.to_generation import ToGenerationConfig, WipeGrid
+from schemas.trajopt import TrajOptConfig
+
+CONFIG = TrajOptConfig()
+
+
+@pytest.fixture(scope="module")
+def wipe_results():
+    config = ToGenerationConfig(skill="wipe", grid=WipeGrid(forces_n=(6.0, 14.0), table_heights_m=(0.67,)))
+    (group,) = case_groups(config)
+    return solve_group(group, config.solver)
+
+
+def test_wipe_trajectories_are_valid_and_press_at_the_prescribed_force(wipe_results):
+    for case, traj in wipe_results:
+        assert traj.verdict["valid"], traj.verdict["reason"]
+        assert traj.verdict["dynamics_residual"] <= 1e-6
+        pressing = traj.hand_in_contact[:, 1] & np.array([p == "stroke" for p in traj.phase])
+        assert pressing.sum() > 40
+        np.testing.assert_allclose(traj.hand_force_n[pressing, 1], case.force_n, atol=0.5)
+        assert not traj.hand_in_contact[:, 0].any()  # the left hand stays off the table
+        # the palm is on the tabletop and strokes along the forward axis
+        np.testing.assert_allclose(traj.ee_pos[pressing, 1, 2], case.scene.table_height_m, atol=2e-3)
+        assert np.ptp(traj.ee_pos[pressing, 1, 0]) > 0.06  # strokes of >= 5 cm (the success criterion)
+        # the feet do not move
+        assert np.abs(traj.ee_pos[:, 2:] - traj.ee_pos[0, 2:]).max() < 1e-3
+        assert np.all(np.abs(traj.u) <= trajopt_robot().torque_limits + 1e-9)
+
+
+def test_force_retargeting_is_exact_for_the_dynamics(wipe_results):
+    """Shifting the torques by -J^T df (base wrench taken by the feet) gives the new forces at the same motion."""
+    (low_case, low), _ = wipe_results
+    robot = trajopt_robot()
+    phases = plans.wipe_plan(robot, low_case.scene, 14.0)
+    problem, labels = ProblemBuilder(robot, CONFIG).build(phases)
+    xs, _ = low.warm_start
+    us = retarget_forces(robot, low, _reference_forces(labels, phases), phases, labels)
+    problem.calc(xs, us)
+    gaps = max(np.abs(m.state.diff(d.xnext, x)).max()
+               for m, d, x in zip(problem.runningModels, problem.runningDatas, xs[1:], strict=True))
+    assert gaps < 1e-6
+    forces = [d.differential.multibody.contacts.contacts.todict()["right_palm"].f.linear[2]
+              for d, (name, _) in zip(problem.runningDatas, labels, strict=False) if name == "stroke"]
+    np.testing.assert_allclose(forces, 14.0, atol=1e-3)
+
+
+def test_a_grip_too_weak_for_the_box_is_rejected_with_a_reason():
+    case = Case("box_pickup", BoxPickupParams(box_mass_kg=2.0), 3.0)  # 3 N cannot carry 1 kg per hand
+    ((_, traj),) = solve_group([case], CONFIG)
+    assert not traj.verdict["valid"]
+    assert "grip cannot carry the box" in traj.verdict["reason"]
+    assert traj.verdict["grip_friction_margin_n"] == pytest.approx(3.0 - 2.0 * 9.81 / 2, abs=0.1)
+
+
+def test_tables_keep_invalid_trajectories_only_in_the_stats(wipe_results):
+    bad = Case("wipe", WipeParams(), 9.0)
+    _, traj = wipe_results[0]
+    invalid = type(traj)(**{**traj.__dict__, "verdict": {**traj.verdict, "valid": False, "reason": "test"}})
+    knots, stats = tables([*wipe_results, (bad, invalid)])
+    assert stats.num_rows == 3 and knots.num_rows == sum(len(t.t_s) for _, t in wipe_results)
+    assert set(knots.column("trajectory_id").to_pylist()) == {c.trajectory_id for c, _ in wipe_results}
+    summary = summary_stats(stats)
+    assert summary["trajectories"] == 3 and summary["valid"] == 2
+    assert len(knots.column("q")[0].as_py()) == 36 and len(knots.column("ee_pos")[0].as_py()) == 12
+
+
+def test_pickup_grid_respects_the_papers_per_mass_force_ranges():
+    from schemas.to_generation import BoxPickupGrid
+
+    config = ToGenerationConfig(skill="box_pickup", grid=BoxPickupGrid(forces_n=(3.0, 5.0, 10.0, 20.0)))
+    forces = {g[0].scene.box_mass_kg: [c.force_n for c in g] for g in case_groups(config)}
+    assert forces == {0.5: [3.0, 5.0, 10.0, 20.0], 1.0: [5.0, 10.0, 20.0], 2.0: [10.0, 20.0]}
+
+
+def test_bad_grid_values_are_refused_with_the_field():
+    from schemas.errors import ConfigError, validated
+
+    with pytest.raises(ConfigError, match="forces_n"):
+        validated(WipeGrid, {"forces_n": (5.0, 25.0)})
+    with pytest.raises(ConfigError, match="table_heights_m"):
+        validated(WipeGrid, {"forces_n": (5.0,), "table_heights_m": (1.4,)})
