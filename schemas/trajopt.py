@@ -34,6 +34,6 @@ class TrajOptConfig(BaseModel):
     hand_friction: float = Field(1.0, gt=0, le=2, description="friction coefficient assumed at the palms")
     foot_friction: float = Field(0.6, gt=0, le=2, description="friction coefficient assumed at the feet")
     contact_gains: tuple[float, float] = Field(
-        (100.0, 20.0), description="Baumgarte gains (Kp, Kd) holding a hand face on its contact surface or moving with it"
+        (100.0, 20.0), description="Baumgarte gains (Kp, Kd) holding a hand face on its surface"
     )
     weights: CostWeights = CostWeights()
