@@ -1,0 +1,66 @@
+"""The factory presets (DESIGN §3): data, not code paths. Later stages add their sections."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from schemas.errors import ConfigError
+from schemas.to_generation import BoxPickupGrid, ShelfPushGrid, ToGenerationConfig, WipeGrid
+
+PRESET_NAMES: tuple[str, ...] = ("smoke", "local", "bench", "paper")
+
+
+class Preset(BaseModel):
+    """Everything a factory run needs, stage by stage."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str
+    seed: int = Field(0, description="seed recorded in every manifest")
+    to_generation: dict[str, ToGenerationConfig]
+
+
+def _to(wipe: WipeGrid, shelf: ShelfPushGrid, pickup: BoxPickupGrid) -> dict[str, ToGenerationConfig]:
+    return {
+        "wipe": ToGenerationConfig(skill="wipe", grid=wipe),
+        "shelf_push": ToGenerationConfig(skill="shelf_push", grid=shelf),
+        "box_pickup": ToGenerationConfig(skill="box_pickup", grid=pickup),
+    }
+
+
+_LOCAL_FORCES = (2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5, 20.0)
+_BENCH_FORCES = tuple(float(f) for f in range(1, 21))
+_PAPER_FORCES = tuple(f / 2 for f in range(1, 41))
+_SHELF_POSITIONS = tuple((dx, dy) for dx in (-0.02, 0.0, 0.02) for dy in (-0.03, 0.0, 0.03)) + ((0.03, 0.03),)
+
+PRESETS: dict[str, Preset] = {
+    "smoke": Preset(name="smoke", to_generation=_to(
+        WipeGrid(forces_n=(5.0, 15.0)),
+        ShelfPushGrid(forces_n=(5.0, 15.0)),
+        BoxPickupGrid(forces_n=(5.0, 15.0), masses_kg=(1.0,)),
+    )),
+    "local": Preset(name="local", to_generation=_to(
+        WipeGrid(forces_n=_LOCAL_FORCES, table_heights_m=(0.66, 0.67, 0.68)),
+        ShelfPushGrid(forces_n=_LOCAL_FORCES, box_offsets_m=((0.0, 0.0), (0.03, 0.0), (0.0, 0.03), (-0.02, -0.02))),
+        BoxPickupGrid(forces_n=(3.0, *_LOCAL_FORCES[1:]), box_offsets_m=((0.0, 0.0), (0.02, 0.02))),
+    )),
+    "bench": Preset(name="bench", to_generation=_to(
+        WipeGrid(forces_n=_BENCH_FORCES, table_heights_m=(0.66, 0.67, 0.68), stroke_angles_deg=(-20.0, 0.0, 20.0)),
+        ShelfPushGrid(forces_n=_BENCH_FORCES, box_offsets_m=_SHELF_POSITIONS),
+        BoxPickupGrid(forces_n=(3.0, *_BENCH_FORCES[4:]),
+                      box_offsets_m=((0.0, 0.0), (0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02))),
+    )),
+    "paper": Preset(name="paper", to_generation=_to(
+        WipeGrid(forces_n=_PAPER_FORCES, table_heights_m=(0.66, 0.665, 0.67, 0.675, 0.68),
+                 stroke_angles_deg=(-25.0, -12.5, 0.0, 12.5, 25.0)),
+        ShelfPushGrid(forces_n=_PAPER_FORCES, box_offsets_m=_SHELF_POSITIONS),
+        BoxPickupGrid(forces_n=_PAPER_FORCES, box_offsets_m=tuple((dx, dy) for dx in (-0.02, 0.0, 0.02)
+                                                                   for dy in (-0.02, 0.0, 0.02))),
+    )),
+}
+
+
+def get_preset(name: str) -> Preset:
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r} (allowed: {', '.join(PRESET_NAMES)})")
+    return PRESETS[name]
