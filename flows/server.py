@@ -1,0 +1,81 @@
+"""A local Prefect server for multi-process runs.
+
+Prefect's ephemeral mode starts a temporary server in every process (each process-pool worker included: a 2-worker
+map took 63 s instead of 17 s), so the CLI starts one server on a free loopback port when ``PREFECT_API_URL`` is
+unset, points every process at it, and stops it afterwards.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+
+STARTUP_TIMEOUT_S = 120.0
+
+
+def prefect_environment(home: Path) -> dict[str, str]:
+    """Settings shared by the server, the CLI and its workers: state under ``home``, no telemetry."""
+    return {
+        "PREFECT_HOME": str(home),
+        "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+        "PREFECT_LOGGING_TO_API_WHEN_MISSING_FLOW": "ignore",
+        "PREFECT_RESULTS_PERSIST_BY_DEFAULT": "false",
+        "PREFECT_LOCAL_STORAGE_PATH": str(home / "results"),
+        "PREFECT_RESULTS_LOCAL_STORAGE_PATH": str(home / "results"),
+    }
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _healthy(url: str) -> bool:
+    try:
+        with urllib.request.urlopen(f"{url}/health", timeout=2) as response:
+            return response.status == 200
+    except (urllib.error.URLError, OSError):
+        return False
+
+
+@contextlib.contextmanager
+def prefect_server(home: Path, port: int | None = None, host: str = "127.0.0.1") -> Iterator[str]:
+    """Yield the API URL of a running server: the user's (``PREFECT_API_URL``) or one started here."""
+    home.mkdir(parents=True, exist_ok=True)
+    os.environ.update({k: v for k, v in prefect_environment(home).items() if k not in os.environ})
+    if os.environ.get("PREFECT_API_URL"):
+        yield os.environ["PREFECT_API_URL"]
+        return
+    port = port or free_port()
+    url = f"http://{host}:{port}/api"
+    log = (home / "server.log").open("ab")
+    server = subprocess.Popen(
+        [str(Path(sys.executable).parent / "prefect"), "server", "start", "--host", host, "--port", str(port)],
+        stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "PREFECT_UI_API_URL": url},
+        start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        while not _healthy(url):
+            if server.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"the Prefect server did not start on {host}:{port}; see {home / 'server.log'}")
+            time.sleep(0.5)
+        os.environ["PREFECT_API_URL"] = url
+        yield url
+    finally:
+        os.environ.pop("PREFECT_API_URL", None)
+        server.terminate()
+        try:
+            server.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            server.kill()
+        log.close()

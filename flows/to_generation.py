@@ -1,0 +1,48 @@
+"""Flow ``to_generation``: the reference library of each skill, cached by artifact digest."""
+
+from __future__ import annotations
+
+import os
+
+# One OpenMP thread per worker process: Crocoddyl and Pinocchio with the default thread count ran a 1 s solve in
+# 23 s with two workers on two cores. Set before the process pool spawns its workers, which inherit it.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+from prefect import flow, unmapped
+from prefect.task_runners import ProcessPoolTaskRunner
+from pydantic import BaseModel, Field
+
+from schemas.artifacts import ArtifactRef
+from schemas.presets import get_preset
+from schemas.skills import SKILLS
+from tasks.to_generation import existing_library, groups_of, publish_reference_library, solve_trajectory_group
+
+
+class ToGenerationParams(BaseModel):
+    """Parameters of the TO stage (shown as a form in the Prefect UI)."""
+
+    preset: str = Field("local", description="smoke, local, bench or paper")
+    skills: list[str] = Field(list(SKILLS), description="skills to generate")
+    store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
+
+
+@flow(name="to_generation", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
+def to_generation(params: ToGenerationParams = ToGenerationParams()) -> dict[str, ArtifactRef]:
+    """Solve every (scene, force) case of each skill's grid with whole-body TO; publish one library per skill.
+    A skill whose library already exists for the same inputs is not recomputed."""
+    preset = get_preset(params.preset)
+    refs: dict[str, ArtifactRef] = {}
+    pending = {}
+    for skill in params.skills:
+        config = preset.to_generation[skill]
+        existing = existing_library(config, params.store)
+        if existing is not None:
+            print(f"{skill}: cached reference library {existing.digest[:12]}")
+            refs[skill] = existing
+            continue
+        groups = groups_of(config)
+        pending[skill] = (config, solve_trajectory_group.map(groups, unmapped(config.solver)))
+    for skill, (config, futures) in pending.items():
+        refs[skill] = publish_reference_library(config, [f.result() for f in futures], params.store, preset.seed)
+        print(f"{skill}: published reference library {refs[skill].digest[:12]} {refs[skill].summary}")
+    return refs

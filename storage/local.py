@@ -1,0 +1,94 @@
+"""The local-directory backend (the embedded default): one file per object under a root folder."""
+
+import os
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+from storage.atomic import atomic_path, read_chunks, write_chunks
+from storage.errors import ObjectNotFoundError, StorageError
+from storage.keys import TEMP_MARKER, validate_key
+from storage.store import ObjectStore
+
+
+class LocalStore(ObjectStore):
+    """Objects as files under `root` (created on the first write). Writes are atomic (temporary file + rename)."""
+
+    def __init__(self, root: str | os.PathLike[str]) -> None:
+        self._root = Path(root).expanduser().absolute()
+
+    @property
+    def root(self) -> Path:
+        return self._root
+
+    @property
+    def url(self) -> str:
+        return self._root.as_uri()
+
+    def path(self, key: str) -> Path:
+        """The local file that holds `key` (validated, always inside the root)."""
+        return self._root.joinpath(*validate_key(key).split("/"))
+
+    def _put_bytes(self, key: str, data: bytes) -> None:
+        self._write(key, [data])
+
+    def _put_file(self, key: str, source: Path) -> None:
+        self._write(key, read_chunks(source))
+
+    def _write(self, key: str, chunks: Iterator[bytes] | list[bytes]) -> None:
+        dest = self.path(key)
+        try:
+            write_chunks(dest, chunks)
+        except (NotADirectoryError, IsADirectoryError, FileExistsError) as exc:
+            clash = "a folder and an object would share a name"
+            raise StorageError(f"cannot store '{key}' in {self.url}: {clash}") from exc
+
+    def _get_bytes(self, key: str) -> bytes:
+        try:
+            return self._existing(key).read_bytes()
+        except (FileNotFoundError, IsADirectoryError):
+            raise self._missing(key) from None
+
+    def _get_file(self, key: str, dest: Path) -> None:
+        source = self._existing(key)
+        with atomic_path(dest) as tmp:
+            shutil.copyfile(source, tmp)
+
+    def _iter_bytes(self, key: str, chunk_bytes: int) -> Iterator[bytes]:
+        return read_chunks(self._existing(key), chunk_bytes)
+
+    def _exists(self, key: str) -> bool:
+        return self.path(key).is_file()
+
+    def _size(self, key: str) -> int:
+        return self._existing(key).stat().st_size
+
+    def _list(self, prefix: str) -> list[str]:
+        top = self.path(prefix) if prefix else self._root
+        keys: list[str] = []
+        for folder, dirs, files in os.walk(top):
+            dirs[:] = [d for d in dirs if not d.startswith(TEMP_MARKER)]
+            rel = Path(folder).relative_to(self._root).as_posix()
+            for name in files:
+                if not name.startswith(TEMP_MARKER):
+                    keys.append(name if rel == "." else f"{rel}/{name}")
+        return keys
+
+    def _delete(self, key: str) -> None:
+        path = self.path(key)
+        if path.is_file():
+            path.unlink(missing_ok=True)
+
+    def _delete_prefix(self, prefix: str) -> None:
+        folder = self.path(prefix)
+        if folder.is_dir():
+            shutil.rmtree(folder)
+
+    def _existing(self, key: str) -> Path:
+        path = self.path(key)
+        if not path.is_file():
+            raise self._missing(key)
+        return path
+
+    def _missing(self, key: str) -> ObjectNotFoundError:
+        return ObjectNotFoundError(f"no object '{key}' in {self.url}")
