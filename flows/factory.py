@@ -15,8 +15,11 @@ class FactoryParams(BaseModel):
     store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
 
 
+DEFAULT_FACTORY_PARAMS = FactoryParams()
+
+
 @flow(name="factory", log_prints=True)
-def factory(params: FactoryParams = FactoryParams()) -> dict[str, dict[str, ArtifactRef]]:
+def factory(params: FactoryParams = DEFAULT_FACTORY_PARAMS) -> dict[str, dict[str, ArtifactRef]]:
     """The whole chain on one preset. Today: TO generation."""
     libraries = to_generation(ToGenerationParams(preset=params.preset, skills=list(SKILLS), store=params.store))
     return {"to_generation": libraries}

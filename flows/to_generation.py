@@ -26,8 +26,11 @@ class ToGenerationParams(BaseModel):
     store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
 
 
+DEFAULT_TO_PARAMS = ToGenerationParams()
+
+
 @flow(name="to_generation", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
-def to_generation(params: ToGenerationParams = ToGenerationParams()) -> dict[str, ArtifactRef]:
+def to_generation(params: ToGenerationParams = DEFAULT_TO_PARAMS) -> dict[str, ArtifactRef]:
     """Solve every (scene, force) case of each skill's grid with whole-body TO; publish one library per skill.
     A skill whose library already exists for the same inputs is not recomputed."""
     preset = get_preset(params.preset)

@@ -15,6 +15,7 @@ from rich.console import Console
 from rich.table import Table
 
 from schemas.errors import ConfigError
+from storage.errors import StorageError
 
 app = typer.Typer(
     help="Opt2VLA: a force-aware humanoid data factory for the Unitree G1.",
@@ -23,9 +24,13 @@ app = typer.Typer(
     add_completion=False,
 )
 scene_app = typer.Typer(help="Build and look at the skill scenes.", no_args_is_help=True)
+stage_app = typer.Typer(help="Run one factory stage alone (cached like every stage).", no_args_is_help=True)
+artifacts_app = typer.Typer(help="Stored artifacts: list, show, verify.", no_args_is_help=True)
 robot_app = typer.Typer(help="The G1 model: MuJoCo and Pinocchio.", no_args_is_help=True)
 bench_app = typer.Typer(help="Benchmarks; each prints one JSON object as its last line.", no_args_is_help=True)
 app.add_typer(scene_app, name="scene")
+app.add_typer(stage_app, name="stage")
+app.add_typer(artifacts_app, name="artifacts")
 app.add_typer(robot_app, name="robot")
 app.add_typer(bench_app, name="bench")
 console = Console(stderr=True, soft_wrap=True)
@@ -146,23 +151,208 @@ def bench_render(
     _print_result(run(frames, repeats), as_json, "chest-camera rendering")
 
 
+StoreOption = Annotated[str, typer.Option("--store", help="object store: a path, file:///abs/path or s3://bucket/prefix")]
+EndpointOption = Annotated[str | None, typer.Option("--s3-endpoint-url", help="S3 endpoint (else AWS_ENDPOINT_URL)")]
+PresetOption = Annotated[str, typer.Option("--preset", help="smoke, local, bench or paper")]
+DEFAULT_STORE = ".factory/store"
+PREFECT_HOME = Path(".factory/prefect")
+
+
+def _open_checked_store(url: str, endpoint: str | None):
+    """Open the store and, for S3, check that it answers, so a bad URL or key fails in one line before any work."""
+    from storage import open_store
+
+    if endpoint:
+        os.environ["AWS_ENDPOINT_URL_S3"] = endpoint  # inherited by the flow's worker processes
+    store = open_store(url, s3_endpoint_url=endpoint)
+    if hasattr(store, "check"):
+        store.check()
+    return store
+
+
+def _run_flow(call):
+    """Run a flow against a Prefect server (the user's PREFECT_API_URL, or a local one started for the run)."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from flows.server import prefect_server
+
+    with prefect_server(PREFECT_HOME):
+        return call()
+
+
 @app.command("factory")
 def factory(
-    out: Annotated[Path, typer.Option(help="factory folder")] = Path(".factory"),
+    preset: PresetOption = "local",
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
 ) -> None:
-    """Run the factory on the embedded defaults. For now: render every skill scene into OUT/scenes/."""
+    """Run the factory on a preset: every stage that exists, each cached by its artifact digest."""
+    from schemas.presets import get_preset
+
+    get_preset(preset)
+    url = _open_checked_store(store, s3_endpoint_url).url
+
+    def call():
+        from flows.factory import FactoryParams, factory
+
+        return factory(FactoryParams(preset=preset, store=url))
+
+    result = _run_flow(call)
+    for stage, refs in result.items():
+        for name, ref in refs.items():
+            console.print(f"{stage} {name}: {ref.digest[:12]} {ref.summary}")
+    console.print(f"artifacts in {url}: `opt2vla artifacts list --store {store}`")
+
+
+@stage_app.command("to")
+def stage_to(
+    skill: Annotated[list[str] | None, typer.Option("--skill", help="skill(s); default: all three")] = None,
+    preset: PresetOption = "local",
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """Whole-body TO over the preset's force and scene grid: one reference library per skill."""
+    from opt2vla.skills import get_skill
+    from schemas.presets import get_preset
     from schemas.skills import SKILLS
 
-    for skill in SKILLS:
-        for view in View:
-            path = render_scene(skill, out / "scenes" / f"{skill}_{view.value}.png", 0, None, view)
-            console.print(f"wrote {path}")
+    skills = list(skill or SKILLS)
+    for name in skills:
+        get_skill(name)
+    get_preset(preset)
+    url = _open_checked_store(store, s3_endpoint_url).url
+
+    def call():
+        from flows.to_generation import ToGenerationParams, to_generation
+
+        return to_generation(ToGenerationParams(preset=preset, skills=skills, store=url))
+
+    for name, ref in _run_flow(call).items():
+        console.print(f"{name}: {ref.digest[:12]} {ref.summary}")
+
+
+def _resolve(store, stage: str, digest: str) -> dict:
+    from storage import list_artifacts
+
+    matches = [m for m in list_artifacts(store, stage) if m["digest"].startswith(digest)]
+    if len(matches) != 1:
+        found = "no" if not matches else f"{len(matches)}"
+        raise ConfigError(f"{found} artifact of stage {stage!r} matches digest {digest!r} in {store.url}")
+    return matches[0]
+
+
+@artifacts_app.command("list")
+def artifacts_list(
+    stage: Annotated[str | None, typer.Option(help="only this stage")] = None,
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
+) -> None:
+    """Complete artifacts in the store (incomplete writes are never listed)."""
+    from storage import list_artifacts
+
+    manifests = list_artifacts(_open_checked_store(store, s3_endpoint_url), stage)
+    if as_json:
+        print(json.dumps([{k: m[k] for k in ("stage", "digest", "created_at", "summary")} for m in manifests]))
+        return
+    table = Table(title=f"artifacts in {store}")
+    for column in ("stage", "digest", "created", "files", "summary"):
+        table.add_column(column)
+    for m in manifests:
+        summary = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in m["summary"].items())
+        table.add_row(m["stage"], m["digest"][:12], m["created_at"], str(len(m["files"])), summary)
+    Console().print(table)
+
+
+@artifacts_app.command("show")
+def artifacts_show(
+    stage: Annotated[str, typer.Argument(help="stage name, e.g. to_generation")],
+    digest: Annotated[str, typer.Argument(help="digest or a unique prefix of it")],
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """Print an artifact's manifest (config, seed, code version, upstream digests, files, summary)."""
+    print(json.dumps(_resolve(_open_checked_store(store, s3_endpoint_url), stage, digest), indent=2))
+
+
+@artifacts_app.command("verify")
+def artifacts_verify(
+    stage: Annotated[str, typer.Argument(help="stage name, e.g. to_generation")],
+    digest: Annotated[str, typer.Argument(help="digest or a unique prefix of it")],
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """Recompute every file's size and sha256 against the manifest; exit 1 naming each problem."""
+    from storage import verify_artifact
+
+    opened = _open_checked_store(store, s3_endpoint_url)
+    manifest = _resolve(opened, stage, digest)
+    problems = verify_artifact(opened, stage, manifest["digest"])
+    for problem in problems:
+        console.print(f"[red]corrupt:[/] {problem}", highlight=False)
+    if problems:
+        raise typer.Exit(1)
+    console.print(f"ok: {stage}/{manifest['digest'][:12]}, {len(manifest['files'])} files verified")
+
+
+@app.command("serve")
+def serve(
+    host: Annotated[str, typer.Option(help="address of the Prefect server and UI")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="port of the Prefect server and UI")] = 4200,
+    schedule: Annotated[str, typer.Option(help="cron schedule of the factory rebuild, or 'off'")] = "0 3 * * 1",
+    preset: PresetOption = "local",
+    store: StoreOption = DEFAULT_STORE,
+) -> None:
+    """Start the Prefect server (UI at http://HOST:PORT) and serve every stage as a deployment; the factory
+    deployment rebuilds on SCHEDULE (default: Mondays 03:00)."""
+    from flows.deployments import serve_all
+    from flows.server import prefect_server
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    url = _open_checked_store(store, None).url
+    with prefect_server(PREFECT_HOME, port=port, host=host) as api:
+        console.print(f"Prefect UI: {api.removesuffix('/api')}   (Ctrl-C stops the server)")
+        serve_all(None if schedule == "off" else schedule, preset, url)
+
+
+@bench_app.command("to")
+def bench_to(
+    as_json: Annotated[bool, typer.Option("--json", help="print only the JSON result")] = False,
+    preset: PresetOption = "local",
+) -> None:
+    """TO solve times over a preset's whole grid, one process on one core (warm starts within a scene)."""
+    from opt2vla.trajopt.benchmark import bench_to as run
+
+    _print_result(run(preset), as_json, f"TO solve times ({preset})")
+
+
+@bench_app.command("factory")
+def bench_factory(
+    as_json: Annotated[bool, typer.Option("--json", help="print only the JSON result")] = False,
+    preset: PresetOption = "smoke",
+) -> None:
+    """First factory run into an empty store vs an unchanged rerun, against the same Prefect server."""
+    import time
+
+    def call():
+        from flows.factory import FactoryParams, factory
+
+        with tempfile.TemporaryDirectory(prefix="bench_factory_") as tmp:
+            params = FactoryParams(preset=preset, store=tmp)
+            start = time.perf_counter()
+            factory(params)
+            first = time.perf_counter() - start
+            start = time.perf_counter()
+            factory(params)
+            rerun = time.perf_counter() - start
+        return {"preset": preset, "first_run_s": first, "rerun_s": rerun, "ratio": rerun / first}
+
+    _print_result(_run_flow(call), as_json, "factory rerun")
 
 
 def main() -> None:
     try:
         app()
-    except (ConfigError, FileNotFoundError, PermissionError, IsADirectoryError) as exc:
+    except (ConfigError, StorageError, FileNotFoundError, PermissionError, IsADirectoryError) as exc:
         console.print(f"[bold red]error:[/] {exc}", highlight=False)
         sys.exit(2)
 

@@ -1,0 +1,25 @@
+"""Every stage as a Prefect deployment, served by one process; the factory rebuilds on a cron schedule."""
+
+from __future__ import annotations
+
+from prefect import serve
+
+from flows.factory import FactoryParams, factory
+from flows.to_generation import ToGenerationParams, to_generation
+from schemas.skills import SKILLS
+
+
+def deployments(schedule: str | None, preset: str, store: str) -> list:
+    return [
+        factory.to_deployment(name="factory", cron=schedule,
+                              parameters={"params": FactoryParams(preset=preset, store=store).model_dump()},
+                              description="The whole chain, cached stage by stage; scheduled rebuilds."),
+        to_generation.to_deployment(
+            name="to_generation",
+            parameters={"params": ToGenerationParams(preset=preset, skills=list(SKILLS), store=store).model_dump()},
+            description="Whole-body TO reference libraries per skill."),
+    ]
+
+
+def serve_all(schedule: str | None, preset: str, store: str) -> None:
+    serve(*deployments(schedule, preset, store))
