@@ -70,13 +70,22 @@ def prefect_server(home: Path, port: int | None = None, host: str = "127.0.0.1")
             if server.poll() is not None or time.monotonic() > deadline:
                 raise RuntimeError(f"the Prefect server did not start on {host}:{port}; see {home / 'server.log'}")
             time.sleep(0.5)
-        os.environ["PREFECT_API_URL"] = url
-        yield url
+        os.environ["PREFECT_API_URL"] = url  # for worker processes
+        with _settings(url):  # for this process, where Prefect may have read its settings already
+            yield url
     finally:
         _drain_logs()
         os.environ.pop("PREFECT_API_URL", None)
         _stop(server)
         log.close()
+
+
+@contextlib.contextmanager
+def _settings(url: str) -> Iterator[None]:
+    from prefect.settings import PREFECT_API_URL, temporary_settings
+
+    with temporary_settings(updates={PREFECT_API_URL: url}):
+        yield
 
 
 def _drain_logs() -> None:

@@ -1,0 +1,96 @@
+"""The TO stage through Prefect: cached by artifact digest, reruns only what changed, survives being killed.
+
+Prefect reads its settings when first imported, so these tests import it only after the ``prefect_api`` fixture
+has pointed the environment at the test server.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+import schemas.presets as presets
+from schemas.to_generation import ToGenerationConfig, WipeGrid
+from storage import list_artifacts, open_store, verify_artifact
+
+
+def _task_runs(flow_run_id) -> int:
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterId
+
+    with get_client(sync_client=True) as client:
+        runs = client.read_task_runs(flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[flow_run_id])))
+    return len(runs)
+
+
+def test_unchanged_rerun_executes_nothing_and_a_changed_grid_reruns_only_its_skill(prefect_api, tmp_path,
+                                                                                      monkeypatch):
+    from flows.to_generation import ToGenerationParams, to_generation
+
+    store = str(tmp_path / "store")
+    params = ToGenerationParams(preset="smoke", skills=["wipe", "box_pickup"], store=store)
+    first = to_generation(params, return_state=True)
+    refs = first.result()
+    assert set(refs) == {"wipe", "box_pickup"} and all(r.summary["valid"] == 2 for r in refs.values())
+    assert _task_runs(first.state_details.flow_run_id) == 4  # a group and a publish per skill
+
+    again = to_generation(params, return_state=True)
+    assert again.result() == refs
+    assert _task_runs(again.state_details.flow_run_id) == 0
+
+    smoke = presets.PRESETS["smoke"]
+    changed = smoke.model_copy(update={"to_generation": {
+        **smoke.to_generation,
+        "wipe": ToGenerationConfig(skill="wipe", grid=WipeGrid(forces_n=(5.0, 10.0))),
+    }})
+    monkeypatch.setitem(presets.PRESETS, "smoke", changed)
+    third = to_generation(params, return_state=True)
+    new_refs = third.result()
+    assert new_refs["box_pickup"] == refs["box_pickup"]
+    assert new_refs["wipe"].digest != refs["wipe"].digest
+    assert _task_runs(third.state_details.flow_run_id) == 2  # one wipe group, one publish
+    for manifest in list_artifacts(open_store(store)):
+        assert verify_artifact(open_store(store), manifest["stage"], manifest["digest"]) == []
+
+
+def test_a_killed_stage_leaves_no_partial_artifact_and_the_rerun_completes(prefect_api, tmp_path):
+    store = tmp_path / "store"
+    cli = [sys.executable, "-m", "opt2vla.cli", "stage", "to", "--preset", "smoke", "--store", str(store)]
+    env = {**os.environ, "PREFECT_API_URL": prefect_api}
+    victim = subprocess.Popen(cli, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not (store / "artifacts").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    os.killpg(victim.pid, signal.SIGKILL)
+    victim.wait()
+    opened = open_store(str(store))
+    for manifest in list_artifacts(opened):
+        assert verify_artifact(opened, manifest["stage"], manifest["digest"]) == []
+    done = subprocess.run(cli, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    manifests = list_artifacts(opened, "to_generation")
+    assert {m["summary"]["skill"] for m in manifests} == {"wipe", "shelf_push", "box_pickup"}
+    for manifest in manifests:
+        assert verify_artifact(opened, manifest["stage"], manifest["digest"]) == []
+
+
+@pytest.mark.parametrize("flip_file", ["library.parquet"])
+def test_artifacts_verify_names_a_flipped_byte(prefect_api, tmp_path, flip_file):
+    from flows.to_generation import ToGenerationParams, to_generation
+
+    store = tmp_path / "store"
+    ref = to_generation(ToGenerationParams(preset="smoke", skills=["box_pickup"], store=str(store)))["box_pickup"]
+    path = store / "artifacts" / "to_generation" / ref.digest / flip_file
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    cli = [sys.executable, "-m", "opt2vla.cli", "artifacts", "verify", "to_generation", ref.digest[:10],
+           "--store", str(store)]
+    done = subprocess.run(cli, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1
+    assert flip_file in done.stderr and "Traceback" not in done.stderr
