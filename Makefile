@@ -3,7 +3,8 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 PYTHON ?= python3.11
-FACTORY_DIR ?= .factory
+PRESET ?= local
+STORE  ?= .factory/store
 
 export OMP_NUM_THREADS ?= 1
 export PREFECT_SERVER_ANALYTICS_ENABLED := false
@@ -24,10 +25,10 @@ test: $(STAMP)
 	$(PY) -m pytest -q tests
 
 factory: $(STAMP)
-	$(VENV)/bin/opt2vla factory --out $(FACTORY_DIR)
+	$(VENV)/bin/opt2vla factory --preset $(PRESET) --store $(STORE)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check opt2vla schemas storage tasks flows tests
 
 clean:
-	rm -rf $(FACTORY_DIR) .pytest_cache
+	rm -rf .factory .pytest_cache

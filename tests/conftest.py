@@ -12,3 +12,5 @@ import torch  # noqa: E402
 import opt2vla  # noqa: E402,F401  (chooses the OpenGL backend before mujoco is imported)
 
 torch.set_num_threads(1)
+
+from tests.storage.seaweed import s3_server  # noqa: E402,F401  (one SeaweedFS for the whole session)

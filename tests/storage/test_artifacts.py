@@ -31,7 +31,7 @@ from storage.keys import TEMP_MARKER
 from storage.local import LocalStore
 from storage.s3 import S3Store
 from storage.store import ObjectStore
-from tests.storage.conftest import S3Server
+from tests.storage.seaweed import S3Server
 
 STAGE = "to_generation"
 CONFIG = {"skill": "wipe", "force_grid_n": [10.0, 20.0], "solver": {"iterations": 200}}

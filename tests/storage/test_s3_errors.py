@@ -10,7 +10,7 @@ import pytest
 
 from storage.errors import BucketNotFoundError, CredentialsError, EndpointUnreachableError, StorageError
 from storage.s3 import S3Store
-from tests.storage.conftest import S3Server, free_port
+from tests.storage.seaweed import S3Server, free_port
 
 WRONG_SECRET = "wrong-secret-3f9a1c7e5d"
 

@@ -11,7 +11,7 @@ from storage.keys import TEMP_MARKER
 from storage.local import LocalStore
 from storage.s3 import S3Store
 from storage.store import ObjectStore, open_store
-from tests.storage.conftest import S3Server, free_port
+from tests.storage.seaweed import S3Server, free_port
 from tests.storage.test_keys import HOSTILE_KEYS
 
 MIB = 1 << 20

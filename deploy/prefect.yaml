@@ -1,0 +1,29 @@
+# Prefect deployments of the factory stages, for `prefect deploy --all` against a Prefect server with a process
+# work pool (`prefect work-pool create factory --type process`, then `prefect worker start --pool factory`).
+# On one machine, `opt2vla serve` does the same without a work pool: it starts the server (UI on
+# http://127.0.0.1:4200) and serves these deployments itself.
+name: opt2vla
+prefect-version: 3.9.4
+
+pull:
+  - prefect.deployments.steps.set_working_directory:
+      directory: "{{ $OPT2VLA_ROOT }}"
+
+deployments:
+  - name: factory
+    entrypoint: flows/factory.py:factory
+    description: The whole chain on one preset, cached stage by stage; scheduled rebuilds.
+    parameters:
+      params: {preset: local, store: .factory/store}
+    schedules:
+      - cron: "0 3 * * 1"  # Mondays 03:00; remove or set `active: false` to turn rebuilds off
+        timezone: UTC
+        active: true
+    work_pool: {name: factory}
+
+  - name: to_generation
+    entrypoint: flows/to_generation.py:to_generation
+    description: Whole-body TO reference libraries per skill.
+    parameters:
+      params: {preset: local, skills: [wipe, shelf_push, box_pickup], store: .factory/store}
+    work_pool: {name: factory}
