@@ -19,6 +19,7 @@ from opt2vla.trajopt import plans
 from opt2vla.trajopt.robot import trajopt_robot
 from opt2vla.trajopt.solve import Trajectory, solve_plan
 from schemas.skills import BoxPickupParams, ShelfPushParams, WipeParams
+from schemas.tables import KNOT_SCHEMA, STATS_SCHEMA
 from schemas.to_generation import PICKUP_MIN_FORCE_N, ToGenerationConfig
 from schemas.trajopt import TrajOptConfig
 
@@ -83,51 +84,6 @@ def solve_group(cases: list[Case], solver: TrajOptConfig) -> list[tuple[Case, Tr
         if trajectory.verdict["valid"]:
             previous = trajectory
     return out
-
-
-KNOT_SCHEMA = pa.schema([
-    ("trajectory_id", pa.string()),
-    ("skill", pa.string()),
-    ("target_force_n", pa.float64()),
-    ("scene_json", pa.string()),
-    ("stroke_angle_deg", pa.float64()),
-    ("knot", pa.int32()),
-    ("t_s", pa.float64()),
-    ("phase", pa.string()),
-    ("q", pa.list_(pa.float64())),
-    ("v", pa.list_(pa.float64())),
-    ("u", pa.list_(pa.float64())),
-    ("hand_force_n", pa.list_(pa.float64(), 2)),
-    ("hand_force_ref_n", pa.list_(pa.float64(), 2)),
-    ("hand_in_contact", pa.list_(pa.bool_(), 2)),
-    ("foot_wrench", pa.list_(pa.float64(), 12)),
-    ("ee_pos", pa.list_(pa.float64(), 12)),
-])
-"""One row per knot of a valid trajectory. q, v are Pinocchio's layout (base xyz, quaternion xyzw, 29 joints);
-hand forces are (left, right) normal forces on the contact face; ee_pos is left palm, right palm, left foot, right
-foot (x, y, z each); foot wrenches are world-aligned (force, torque) per foot."""
-
-STATS_SCHEMA = pa.schema([
-    ("trajectory_id", pa.string()),
-    ("skill", pa.string()),
-    ("target_force_n", pa.float64()),
-    ("scene_json", pa.string()),
-    ("stroke_angle_deg", pa.float64()),
-    ("valid", pa.bool_()),
-    ("reason", pa.string()),
-    ("converged", pa.bool_()),
-    ("iterations", pa.int32()),
-    ("solve_s", pa.float64()),
-    ("cost", pa.float64()),
-    ("n_knots", pa.int32()),
-    ("dynamics_residual", pa.float64()),
-    ("torque_margin", pa.float64()),
-    ("joint_limit_margin_rad", pa.float64()),
-    ("foot_friction_margin_n", pa.float64()),
-    ("min_foot_normal_force_n", pa.float64()),
-    ("grip_friction_margin_n", pa.float64()),
-    ("max_hand_force_error_n", pa.float64()),
-])
 
 
 def knot_rows(case: Case, traj: Trajectory) -> Iterator[dict]:
