@@ -37,7 +37,7 @@ def groups_of(config: ToGenerationConfig) -> list[list[Case]]:
 
 
 @task(name="solve-trajectory-group", cache_policy=NO_CACHE, persist_result=False,
-      task_run_name="solve {cases[0].skill} x{cases.__len__}")
+      task_run_name="solve {cases[0].skill} {cases[0].scene_json}")
 def solve_trajectory_group(cases: list[Case], solver: TrajOptConfig) -> list[tuple[Case, Trajectory]]:
     return solve_group(cases, solver)
 
