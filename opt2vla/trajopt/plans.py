@@ -37,6 +37,7 @@ WIPE_STROKES = 2
 WIPE_CENTER_XY_M = np.array([0.40, -0.16])
 PICKUP_LIFT_M = 0.10
 SHELF_BOX_FRICTION = 0.8
+SHELF_HAND_CLEARANCE_M = 0.09  # hand half-width (5.3 cm) plus margin above the box top
 
 
 def min_jerk(start: np.ndarray, end: np.ndarray, duration_s: float) -> PositionPath:
@@ -150,9 +151,17 @@ def shelf_plan(robot: TrajOptRobot, params: ShelfPushParams, force_n: float) -> 
     left = hold(home["left"].translation)
     rot = {"right": fixed(BACK_FACING_RIGHT)}
     push_s = 1.5
+    # The hand starts right of the box and pushes from its left: it passes over the box, not through it.
+    start = home["right"].translation
+    clear_z = box[2] + half[2] + SHELF_HAND_CLEARANCE_M
+    raised, across = np.array([*start[:2], clear_z]), np.array([*pre[:2], clear_z])
+    turning = turn(home["right"].rotation, BACK_FACING_RIGHT, 1.4)  # over the raise and cross phases
     return [
-        Phase("approach", 1.2, {"left": left, "right": min_jerk(home["right"].translation, pre, 1.2)},
-              {"right": turn(home["right"].rotation, BACK_FACING_RIGHT, 1.2)}, hand_faces=faces),
+        Phase("raise", 0.6, {"left": left, "right": min_jerk(start, raised, 0.6)}, {"right": turning},
+              hand_faces=faces),
+        Phase("cross", 0.8, {"left": left, "right": min_jerk(raised, across, 0.8)},
+              {"right": lambda t: turning(t + 0.6)}, hand_faces=faces),
+        Phase("lower", 0.5, {"left": left, "right": min_jerk(across, pre, 0.5)}, rot, hand_faces=faces),
         Phase("contact", 0.4, {"left": left, "right": min_jerk(pre, touch, 0.4)}, rot, hand_faces=faces),
         Phase("push", push_s, {"left": left, "right": min_jerk(touch, at_wall, push_s)}, rot,
               {"right": HandContact(push_force, axis, face="back", ramp_s=0.2)}, faces),

@@ -67,8 +67,15 @@ class Phase:
 
 
 def _rotation_to_axis(axis: np.ndarray) -> np.ndarray:
-    """A rotation whose z column is ``axis``."""
-    return pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), axis / np.linalg.norm(axis)).matrix()
+    """A rotation taking z to ``axis``: the half turn about their bisector, ``2 n n^T - I``. It is symmetric on
+    purpose: Crocoddyl's ContactModel1D projects the contact Jacobian with the transpose of its rotation but the
+    Baumgarte position error with the rotation itself, so any non-symmetric choice mirrors the contact reference
+    (a hand sent to y = 0.12 settled at y = -0.12)."""
+    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    if axis[2] < -0.999:
+        return np.diag([1.0, -1.0, -1.0])
+    n = (np.array([0.0, 0.0, 1.0]) + axis) / np.linalg.norm(np.array([0.0, 0.0, 1.0]) + axis)
+    return 2.0 * np.outer(n, n) - np.eye(3)
 
 
 class ProblemBuilder:

@@ -90,3 +90,30 @@ def test_bad_grid_values_are_refused_with_the_field():
         validated(WipeGrid, {"forces_n": (5.0, 25.0)})
     with pytest.raises(ConfigError, match="table_heights_m"):
         validated(WipeGrid, {"forces_n": (5.0,), "table_heights_m": (1.4,)})
+
+
+def test_squeeze_forces_push_the_palms_outward_and_balance_the_dynamics():
+    """In the hold phase of a pickup the box pushes each palm outward with the prescribed force; with those forces,
+    the TO torques and the foot wrenches, Pinocchio's inverse dynamics balances (the contact sign is right) and the
+    palms sit on the box faces (the 1D contact reference is not mirrored)."""
+    import pinocchio as pin
+
+    case = Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), 10.0)
+    ((_, traj),) = solve_group([case], CONFIG)
+    assert traj.verdict["valid"], traj.verdict["reason"]
+    robot = trajopt_robot().carrying(1.0)
+    model, data = robot.model, robot.model.createData()
+    k = len(traj.t_s) - 20  # mid hold: at rest
+    assert traj.phase[k] == "hold"
+    q, v, u = traj.q[k], traj.v[k], traj.u[k]
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    generalized = np.concatenate([np.zeros(6), u])
+    for i, frame in enumerate(robot.foot_frames.values()):
+        generalized += pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED).T @ traj.foot_wrench[k, i]
+    for i, (side, outward) in enumerate((("left", 1.0), ("right", -1.0))):
+        jac = pin.getFrameJacobian(model, data, robot.palm_frames[side], pin.LOCAL_WORLD_ALIGNED)
+        generalized += outward * jac[1] * traj.hand_force_n[k, i]
+    gravity_and_bias = pin.rnea(model, data, q, v, np.zeros(model.nv))
+    assert np.abs(generalized - gravity_and_bias).max() < 0.5  # N or N m; small accelerations remain at rest
+    np.testing.assert_allclose(traj.ee_pos[k, :2, 1], [0.12, -0.12], atol=2e-3)
