@@ -314,6 +314,19 @@ def serve(
         serve_all(None if schedule == "off" else schedule, preset, url)
 
 
+@app.command("replay")
+def replay_command(
+    skill: Annotated[str, typer.Argument(help="wipe, shelf_push or box_pickup")],
+    force_n: Annotated[float, typer.Option("--force-n", min=0.0, max=20.0, help="prescribed contact force (N)")] = 10.0,
+    as_json: Annotated[bool, typer.Option("--json", help="print only the JSON result")] = False,
+) -> None:
+    """Solve the nominal scene's TO at FORCE_N and replay it open loop in MuJoCo (PD on the TO joints plus torque
+    feedforward, no force feedback): measured vs prescribed palm force over the last 2 s, and the skill's success."""
+    from opt2vla.trajopt.consistency import replay_summary
+
+    _print_result(replay_summary(skill, force_n), as_json, f"TO replayed in MuJoCo: {skill} at {force_n} N")
+
+
 @bench_app.command("to")
 def bench_to(
     as_json: Annotated[bool, typer.Option("--json", help="print only the JSON result")] = False,

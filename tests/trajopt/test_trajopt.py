@@ -117,3 +117,19 @@ def test_squeeze_forces_push_the_palms_outward_and_balance_the_dynamics():
     gravity_and_bias = pin.rnea(model, data, q, v, np.zeros(model.nv))
     assert np.abs(generalized - gravity_and_bias).max() < 0.5  # N or N m; small accelerations remain at rest
     np.testing.assert_allclose(traj.ee_pos[k, :2, 1], [0.12, -0.12], atol=2e-3)
+
+
+def test_pickup_replayed_open_loop_in_mujoco_squeezes_and_lifts_the_box():
+    """TO and simulator agree: the TO motion and torques alone, replayed in MuJoCo without force feedback, hold
+    the box at the prescribed squeeze and lift it past the success threshold."""
+    from opt2vla.skills.box_pickup import box_pickup_success
+    from opt2vla.trajopt.replay import replay
+
+    case = Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), 10.0)
+    ((_, traj),) = solve_group([case], CONFIG)
+    result = replay("box_pickup", case.scene, traj)
+    holding = result.t_s > traj.t_s[-1] - 2.0
+    np.testing.assert_allclose(result.palm_force_n[holding].mean(axis=0), 10.0, atol=1.0)
+    box = result.data.body("pickup_box")
+    assert box_pickup_success(box.xpos[None], box.xquat[None], case.scene.table_height_m)
+    assert result.base_height_m.min() > 0.7
