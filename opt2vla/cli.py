@@ -154,6 +154,8 @@ def bench_render(
 StoreOption = Annotated[str, typer.Option("--store", help="object store: a path, file:///abs/path or s3://bucket/prefix")]
 EndpointOption = Annotated[str | None, typer.Option("--s3-endpoint-url", help="S3 endpoint (else AWS_ENDPOINT_URL)")]
 PresetOption = Annotated[str, typer.Option("--preset", help="smoke, local, bench or paper")]
+StageArgument = Annotated[str, typer.Argument(help="stage name, e.g. to_generation")]
+DigestArgument = Annotated[str, typer.Argument(help="digest or a unique prefix of it")]
 DEFAULT_STORE = ".factory/store"
 PREFECT_HOME = Path(".factory/prefect")
 
@@ -265,8 +267,8 @@ def artifacts_list(
 
 @artifacts_app.command("show")
 def artifacts_show(
-    stage: Annotated[str, typer.Argument(help="stage name, e.g. to_generation")],
-    digest: Annotated[str, typer.Argument(help="digest or a unique prefix of it")],
+    stage: StageArgument,
+    digest: DigestArgument,
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
 ) -> None:
@@ -276,8 +278,8 @@ def artifacts_show(
 
 @artifacts_app.command("verify")
 def artifacts_verify(
-    stage: Annotated[str, typer.Argument(help="stage name, e.g. to_generation")],
-    digest: Annotated[str, typer.Argument(help="digest or a unique prefix of it")],
+    stage: StageArgument,
+    digest: DigestArgument,
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
 ) -> None:
