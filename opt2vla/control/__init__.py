@@ -1,0 +1,1 @@
+"""Force-conditioned whole-body control: TO references at control rate, observations, rewards, randomization."""
