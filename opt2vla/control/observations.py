@@ -1,0 +1,75 @@
+"""The paper's observation table (controller observation and state spaces) with G1's dimensions, as data.
+
+Rows read like the table: name, dimension, actor, critic. The table notes become two flags: ``force`` rows (upper
+body joint torque, reference upper-body torque, contact force, reference contact force) are absent from the MO
+controller; the ``to_torque`` row (reference upper-body torque) is absent from FC as well. The actor group is what
+rsl-rl calls "policy"; the critic reads it plus the "privileged" group.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from opt2vla.robot import g1_constants as g1
+from schemas.control import Variant
+
+HISTORY = 10
+N_JOINTS = len(g1.JOINT_NAMES)
+N_ARM = len(g1.ARM_JOINT_NAMES)
+
+
+@dataclass(frozen=True)
+class ObsTerm:
+    name: str
+    dim: int
+    actor: bool
+    critic: bool
+    force: bool = False
+    to_torque: bool = False
+
+    def used_by(self, variant: Variant) -> bool:
+        if variant == Variant.MO:
+            return not self.force
+        if variant == Variant.FC:
+            return not self.to_torque
+        return True
+
+
+OBSERVATION_TABLE: tuple[ObsTerm, ...] = (
+    ObsTerm("base_lin_vel", 3, actor=True, critic=True),
+    ObsTerm("base_ang_vel", 3, actor=True, critic=True),
+    ObsTerm("projected_gravity", 3, actor=True, critic=True),
+    ObsTerm("joint_pos_history", HISTORY * N_JOINTS, actor=True, critic=True),
+    ObsTerm("joint_vel", N_JOINTS, actor=True, critic=True),
+    ObsTerm("ref_ee_pos", 12, actor=True, critic=True),
+    ObsTerm("action_history", HISTORY * N_JOINTS, actor=True, critic=True),
+    ObsTerm("arm_torque", N_ARM, actor=True, critic=True, force=True),
+    ObsTerm("ref_contact_force", 2, actor=True, critic=True, force=True),
+    ObsTerm("base_pos", 3, actor=False, critic=True),
+    ObsTerm("base_ori", 3, actor=False, critic=True),
+    ObsTerm("ee_pos", 12, actor=False, critic=True),
+    ObsTerm("ref_base_pos", 3, actor=False, critic=True),
+    ObsTerm("ref_base_ori", 3, actor=False, critic=True),
+    ObsTerm("ref_base_lin_vel", 3, actor=False, critic=True),
+    ObsTerm("ref_base_ang_vel", 3, actor=False, critic=True),
+    ObsTerm("ref_joint_pos", N_JOINTS, actor=False, critic=True),
+    ObsTerm("ref_arm_torque", N_ARM, actor=False, critic=True, force=True, to_torque=True),
+    ObsTerm("contact_force", 2, actor=False, critic=True, force=True),
+    ObsTerm("pd_gains", 2 * N_JOINTS, actor=False, critic=True),
+    ObsTerm("motor_strength", N_JOINTS, actor=False, critic=True),
+)
+
+
+def group_terms(variant: Variant) -> dict[str, tuple[ObsTerm, ...]]:
+    """rsl-rl observation groups: ``policy`` (the actor's inputs) and ``privileged`` (the critic's extra inputs)."""
+    used = [t for t in OBSERVATION_TABLE if t.used_by(variant)]
+    return {"policy": tuple(t for t in used if t.actor), "privileged": tuple(t for t in used if not t.actor)}
+
+
+def group_dims(variant: Variant) -> dict[str, int]:
+    return {group: sum(t.dim for t in terms) for group, terms in group_terms(variant).items()}
+
+
+OBS_GROUPS = {"actor": ["policy"], "critic": ["policy", "privileged"]}
+"""rsl-rl's ``obs_groups``: the asymmetric actor-critic (an empty mapping would silently give the critic the actor's
+inputs)."""

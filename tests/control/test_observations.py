@@ -1,0 +1,33 @@
+import pytest
+
+from opt2vla.control.observations import OBS_GROUPS, OBSERVATION_TABLE, group_dims, group_terms
+from schemas.control import Variant
+
+FORCE_OR_TORQUE = {"arm_torque", "ref_contact_force", "ref_arm_torque", "contact_force"}
+
+
+def test_dimensions_follow_the_paper_table_with_g1_sizes():
+    assert group_dims(Variant.FCT) == {"policy": 646, "privileged": 162}
+    # Digit's 20 joints / 8 arm joints become G1's 29 / 14: histories 10 x 29, gains 2 x 29, strengths 29
+    dims = {t.name: t.dim for t in OBSERVATION_TABLE}
+    assert dims["joint_pos_history"] == dims["action_history"] == 290
+    assert dims["arm_torque"] == dims["ref_arm_torque"] == 14 and dims["pd_gains"] == 58
+
+
+def test_the_motion_only_actor_provably_receives_no_force_or_torque():
+    for group in group_terms(Variant.MO).values():
+        assert not {t.name for t in group} & FORCE_OR_TORQUE
+    assert group_dims(Variant.MO) == {"policy": 646 - 14 - 2, "privileged": 162 - 14 - 2}
+
+
+@pytest.mark.parametrize("variant", [Variant.FC, Variant.FCT])
+def test_force_variants_get_the_force_command_and_only_fct_gets_to_torques_and_only_in_the_critic(variant):
+    policy = {t.name for t in group_terms(variant)["policy"]}
+    privileged = {t.name for t in group_terms(variant)["privileged"]}
+    assert {"ref_contact_force", "arm_torque"} <= policy
+    assert "ref_arm_torque" not in policy  # never an actor input
+    assert ("ref_arm_torque" in privileged) is (variant == Variant.FCT)
+
+
+def test_the_critic_reads_the_privileged_group():
+    assert OBS_GROUPS == {"actor": ["policy"], "critic": ["policy", "privileged"]}
