@@ -1,11 +1,38 @@
-"""Controller variants of the paper: motion-only, force-conditioned, force-conditioned with TO torque supervision."""
+"""Controller configuration: the paper's variants (motion-only, force-conditioned, force-conditioned with TO torque
+supervision) and its domain randomization."""
 
 from __future__ import annotations
 
 from enum import StrEnum
+
+from pydantic import BaseModel, ConfigDict, Field
 
 
 class Variant(StrEnum):
     MO = "MO"
     FC = "FC"
     FCT = "FCT"
+
+
+
+
+class Randomization(BaseModel):
+    """The paper's domain-randomization table (standard deviations of additive Gaussian noise; uniform ranges)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    ref_ee_pos_std_m: float = Field(0.02, ge=0)
+    ref_contact_force_std_n: float = Field(2.0, ge=0)
+    joint_pos_std_rad: float = Field(0.0875, ge=0)
+    joint_vel_std_rad_s: float = Field(0.075, ge=0)
+    base_lin_vel_std_m_s: float = Field(0.075, ge=0)
+    base_ang_vel_std_rad_s: float = Field(0.075, ge=0)
+    gravity_proj_std: float = Field(0.0375, ge=0)
+    action_delay_s: tuple[float, float] = (0.0, 0.02)
+    motor_strength: tuple[float, float] = (0.95, 1.05)
+    pd_gain_factor: tuple[float, float] = (0.9, 1.1)
+    reset_joint_pos_std_rad: float = Field(0.03, ge=0)
+    reset_joint_vel_std_rad_s: float = Field(0.06, ge=0)
+    reset_root_vel_std_m_s: float = Field(0.05, ge=0)
+    gravity_factor: tuple[float, float] = (0.9, 1.1)
+    table_height_offset_m: tuple[float, float] = (-0.01, 0.01)
