@@ -27,3 +27,25 @@ def box_corners(pos: np.ndarray, quat_wxyz: np.ndarray, half_size: np.ndarray) -
     """World positions (..., 8, 3) of an oriented box's corners."""
     local = _CORNER_SIGNS * np.asarray(half_size)
     return pos[..., None, :] + np.einsum("...ij,kj->...ki", quat_to_matrix(quat_wxyz), local)
+
+
+def quat_conjugate(q: np.ndarray) -> np.ndarray:
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (..., 4) quaternions, w first."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
+
+
+def orientation_error(reference_wxyz: np.ndarray, measured_wxyz: np.ndarray) -> np.ndarray:
+    """Rotation vector (..., 3) of ``reference^-1 * measured``: zero when aligned, its norm the angle (rad)."""
+    q = quat_multiply(quat_conjugate(reference_wxyz), measured_wxyz)
+    q = q * np.sign(q[..., :1] + (q[..., :1] == 0))  # shortest rotation
+    vec = q[..., 1:]
+    norm = np.linalg.norm(vec, axis=-1, keepdims=True)
+    angle = 2.0 * np.arctan2(norm, q[..., :1])
+    return np.where(norm > 1e-12, vec / np.maximum(norm, 1e-12) * angle, 2.0 * vec)
