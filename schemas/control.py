@@ -36,3 +36,12 @@ class Randomization(BaseModel):
     reset_root_vel_std_m_s: float = Field(0.05, ge=0)
     gravity_factor: tuple[float, float] = (0.9, 1.1)
     table_height_offset_m: tuple[float, float] = (-0.01, 0.01)
+
+
+def variant_includes(variant: Variant, force: bool, to_torque: bool) -> bool:
+    """The paper's table notes: force-related rows are absent from MO, the TO reference torque from FC too."""
+    if variant == Variant.MO:
+        return not force
+    if variant == Variant.FC:
+        return not to_torque
+    return True

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from opt2vla.robot import g1_constants as g1
-from schemas.control import Variant
+from schemas.control import Variant, variant_includes
 
 HISTORY = 10
 N_JOINTS = len(g1.JOINT_NAMES)
@@ -28,11 +28,7 @@ class ObsTerm:
     to_torque: bool = False
 
     def used_by(self, variant: Variant) -> bool:
-        if variant == Variant.MO:
-            return not self.force
-        if variant == Variant.FC:
-            return not self.to_torque
-        return True
+        return variant_includes(variant, self.force, self.to_torque)
 
 
 OBSERVATION_TABLE: tuple[ObsTerm, ...] = (

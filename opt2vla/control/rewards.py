@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from schemas.control import Variant
+from schemas.control import Variant, variant_includes
 
 
 @dataclass(frozen=True)
@@ -60,11 +60,7 @@ class RewardTerm:
     to_torque: bool = False
 
     def used_by(self, variant: Variant) -> bool:
-        if variant == Variant.MO:
-            return not self.force
-        if variant == Variant.FC:
-            return not self.to_torque
-        return True
+        return variant_includes(variant, self.force, self.to_torque)
 
 
 REWARD_TABLE: tuple[RewardTerm, ...] = (
