@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 
 import numpy as np
+from rich.console import Console
+from rich.progress import track
 
 from opt2vla.trajopt.library import case_groups, solve_group, summary_stats, tables
 from schemas.presets import get_preset
@@ -13,11 +15,11 @@ from schemas.presets import get_preset
 def bench_to(preset: str = "local", skills: tuple[str, ...] | None = None) -> dict:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     configs = get_preset(preset).to_generation
+    work = [(group, config.solver) for skill, config in configs.items() if skills is None or skill in skills
+            for group in case_groups(config)]
     results = []
-    for skill, config in configs.items():
-        if skills is None or skill in skills:
-            for group in case_groups(config):
-                results.extend(solve_group(group, config.solver))
+    for group, solver in track(work, description=f"solving the {preset} grid", console=Console(stderr=True)):
+        results.extend(solve_group(group, solver))
     _, stats = tables(results)
     summary = summary_stats(stats)
     cold = [t.solve_s for group_start, (_, t) in zip(_group_starts(results), results, strict=True) if group_start]
