@@ -160,6 +160,39 @@ class BatchedSim:
         shard.fields["ctrl"][local] = self.default_joint_pos
         batch.forward(local)
 
+    def set_robot_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Place the robots of ``ids`` at ``qpos`` (len(ids), 36) with ``qvel`` (len(ids), 35); objects keep
+        their state. Derived quantities are recomputed."""
+        ids = np.asarray(ids)
+        for shard in self.shards:
+            mask = (ids >= shard.first) & (ids < shard.stop)
+            if mask.any():
+                local = ids[mask] - shard.first
+                shard.fields["qpos"][local, :N_ROBOT_QPOS] = qpos[mask]
+                shard.fields["qvel"][local, :N_ROBOT_QVEL] = qvel[mask]
+                shard.batch.forward(local)
+
+    def set_pd(self, ids: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None:
+        """Per-simulation PD gains (len(ids), 29): the actuators compute ``kp (q_cmd - q) - kd qdot``. Motor
+        strength scales both (``strength * kp``, ``strength * kd``)."""
+        ids = np.asarray(ids)
+        for shard in self.shards:
+            mask = (ids >= shard.first) & (ids < shard.stop)
+            if mask.any():
+                local = ids[mask] - shard.first
+                gain, bias = shard.batch.expand("actuator_gainprm"), shard.batch.expand("actuator_biasprm")
+                gain[local, :, 0] = kp[mask]
+                bias[local, :, 1] = -kp[mask]
+                bias[local, :, 2] = -kd[mask]
+
+    def set_gravity(self, ids: np.ndarray, gravity: np.ndarray) -> None:
+        """Per-simulation gravity vectors (len(ids), 3)."""
+        ids = np.asarray(ids)
+        for shard in self.shards:
+            mask = (ids >= shard.first) & (ids < shard.stop)
+            if mask.any():
+                shard.batch.expand("opt.gravity")[ids[mask] - shard.first] = gravity[mask]
+
     def step(self, joint_pos_target: np.ndarray) -> None:
         """Hold ``joint_pos_target`` (N, 29) for one control period (5 physics steps of PD), on all cores."""
         target = np.broadcast_to(joint_pos_target, (self.num_envs, len(g1.JOINT_NAMES)))

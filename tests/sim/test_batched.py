@@ -126,3 +126,29 @@ def test_palm_force_is_zero_without_contact(pickup):
         assert isinstance(model, mujoco.MjModel) and data.time == pytest.approx(0.25)
     finally:
         sim.close()
+
+
+def test_per_simulation_pd_gains_gravity_and_state(pickup):
+    sim = BatchedSim(pickup, [pickup.default_params()] * 3, n_workers=2)
+    try:
+        kp, kd = (np.array([g[j] for j in g1.JOINT_NAMES]) for g in g1.pd_gains())
+        sim.set_pd(np.array([1]), 0.5 * kp[None], 0.5 * kd[None])
+        sim.set_gravity(np.array([2]), np.array([[0.0, 0.0, -9.81 * 1.1]]))
+        qpos = sim.sense().joint_pos.copy()
+        sim.reset(noise=NO_RESET_NOISE)
+        m1, _ = sim.get_data(1)
+        m0, _ = sim.get_data(0)
+        np.testing.assert_allclose(m1.actuator_gainprm[:, 0], 0.5 * kp)
+        np.testing.assert_allclose(m1.actuator_biasprm[:, 2], -0.5 * kd)
+        np.testing.assert_allclose(m0.actuator_gainprm[:, 0], kp)
+        _run(sim, 100)  # softer legs sag further under the same load
+        error = np.abs(sim.sense().joint_pos - sim.default_joint_pos)[:, 3]  # left knee
+        assert error[1] > 1.5 * error[0]
+        m2, _ = sim.get_data(2)
+        assert m2.opt.gravity[2] == pytest.approx(-9.81 * 1.1)
+        state = sim.sense()
+        qpos_robot = np.concatenate([state.base_pos, state.base_quat, qpos], axis=1)[:1]
+        sim.set_robot_state(np.array([0]), qpos_robot, np.zeros((1, 35)))
+        np.testing.assert_allclose(sim.sense(np.array([0])).joint_pos, qpos[:1])
+    finally:
+        sim.close()
