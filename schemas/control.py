@@ -45,3 +45,15 @@ def variant_includes(variant: Variant, force: bool, to_torque: bool) -> bool:
     if variant == Variant.FC:
         return not to_torque
     return True
+
+
+class ControlEnvConfig(BaseModel):
+    """The force-tracking training environment."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    action_scale: float = Field(0.25, gt=0, description="rad of joint set-point offset per unit of action")
+    min_base_height_m: float = Field(0.55, gt=0, description="below this the robot has fallen")
+    max_tilt_cos: float = Field(0.7, gt=0, le=1, description="fallen when the base z axis is this far from up")
+    max_ee_error_m: float = Field(0.25, gt=0, description="terminate when a hand is this far from its reference")
+    randomization: Randomization = Randomization()

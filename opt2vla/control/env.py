@@ -1,0 +1,182 @@
+"""The force-tracking training environment: rsl-rl's VecEnv over ``BatchedSim``, driven by a TO reference library.
+
+Each environment is assigned one scene of the library and, at every reset, one of that scene's trajectories (its
+force level), starts at the trajectory's first knot with the paper's reset noise and per-episode randomization
+(PD gains, motor strength, gravity, action delay), and is rewarded for tracking the references at 200 Hz. The
+observation groups and rewards come from the paper's tables (``observations.py``, ``rewards.py``) with the variant's
+masking; end-effector positions are expressed in the base frame.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from opt2vla.control.delay import ActionDelay
+from opt2vla.control.history import History
+from opt2vla.control.observations import HISTORY, group_terms
+from opt2vla.control.randomization import observation_noise, sample_episode
+from opt2vla.control.references import ReferenceLibrary, ReferenceSample
+from opt2vla.control.rewards import RewardInputs, rewards
+from opt2vla.geometry import orientation_error, quat_to_matrix
+from opt2vla.robot import g1_constants as g1
+from opt2vla.sim.batched import CONTROL_DT_S, BatchedSim, Sensing
+from opt2vla.skills import get_skill
+from schemas.control import ControlEnvConfig, Variant
+
+N_JOINTS = len(g1.JOINT_NAMES)
+IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def _in_base_frame(points: np.ndarray, base_pos: np.ndarray, base_quat: np.ndarray) -> np.ndarray:
+    """World points (N, k, 3) in the base frame, flattened to (N, 3k)."""
+    rot = quat_to_matrix(base_quat)
+    local = np.einsum("nji,nkj->nki", rot, points - base_pos[:, None, :])
+    return local.reshape(len(points), -1)
+
+
+class ForceTrackingEnv(VecEnv):
+    def __init__(self, skill: str, library: ReferenceLibrary, variant: Variant, num_envs: int,
+                 config: ControlEnvConfig | None = None, seed: int = 0, n_workers: int | None = None):
+        self.cfg = config or ControlEnvConfig()
+        self.variant = Variant(variant)
+        self.library = library
+        self.num_envs, self.num_actions, self.device = num_envs, N_JOINTS, "cpu"
+        keys = [json.dumps(s, sort_keys=True) for s in library.scenes]
+        scenes = list(dict.fromkeys(keys))
+        self._trajectories_of = [np.array([i for i, k in enumerate(keys) if k == scene]) for scene in scenes]
+        self._scene_of_env = np.arange(num_envs) % len(scenes)
+        sk = get_skill(skill)
+        params = [sk.params_type(**json.loads(scenes[s])) for s in self._scene_of_env]
+        self.sim = BatchedSim(sk, params, n_workers=n_workers, seed=seed)
+        self.rng = np.random.default_rng(seed)
+        self.max_episode_length = int(np.ceil(library.duration_s(np.arange(len(library))).max() / CONTROL_DT_S))
+        self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long)
+        kp, kd = g1.pd_gains()
+        self._kp0 = np.array([kp[j] for j in g1.JOINT_NAMES])
+        self._kd0 = np.array([kd[j] for j in g1.JOINT_NAMES])
+        self._kp, self._kd = np.tile(self._kp0, (num_envs, 1)), np.tile(self._kd0, (num_envs, 1))
+        self._strength = np.ones((num_envs, N_JOINTS))
+        self._torque_limit = self.sim.model.jnt_actfrcrange[1: 1 + N_JOINTS, 1]
+        max_delay = int(np.rint(self.cfg.randomization.action_delay_s[1] / CONTROL_DT_S))
+        self._delay = ActionDelay(num_envs, max_delay, N_JOINTS)
+        self._joint_history = History(num_envs, HISTORY, N_JOINTS)
+        self._action_history = History(num_envs, HISTORY, N_JOINTS)
+        self._actions = np.zeros((3, num_envs, N_JOINTS))  # a_t, a_{t-1}, a_{t-2}
+        self._prev_joint_vel = np.zeros((num_envs, N_JOINTS))
+        self._trajectory = np.zeros(num_envs, dtype=int)
+        self._t = np.zeros(num_envs)
+        self._terms = group_terms(self.variant)
+        self._reset(np.arange(num_envs))
+        self._obs = self._observe(self.sim.sense(), self._references())
+
+    # episodes ---------------------------------------------------------------------------------------------------
+    def _reset(self, ids: np.ndarray) -> None:
+        n, dr = len(ids), self.cfg.randomization
+        self._trajectory[ids] = [self.rng.choice(self._trajectories_of[self._scene_of_env[i]]) for i in ids]
+        self._t[ids] = 0.0
+        ref = self.library.sample(self._trajectory[ids], self._t[ids])
+        qpos = np.concatenate([ref.base_pos, ref.base_quat,
+                               ref.joint_pos + self.rng.normal(0, dr.reset_joint_pos_std_rad, (n, N_JOINTS))], 1)
+        qvel = np.concatenate([self.rng.normal(0, dr.reset_root_vel_std_m_s, (n, 6)),
+                               self.rng.normal(0, dr.reset_joint_vel_std_rad_s, (n, N_JOINTS))], 1)
+        self.sim.set_robot_state(ids, qpos, qvel)
+        draw = sample_episode(dr, self.rng, n, N_JOINTS)
+        self._kp[ids] = self._kp0 * draw.kp_factor
+        self._kd[ids] = self._kd0 * draw.kd_factor
+        self._strength[ids] = draw.motor_strength
+        self.sim.set_pd(ids, self._kp[ids] * draw.motor_strength, self._kd[ids] * draw.motor_strength)
+        self.sim.set_gravity(ids, np.outer(draw.gravity_factor, self.sim.model.opt.gravity))
+        self._delay.reset(ids, draw.action_delay_steps, np.zeros((n, N_JOINTS)))
+        self._joint_history.reset(ids, qpos[:, 7:])
+        self._action_history.reset(ids, np.zeros((n, N_JOINTS)))
+        self._actions[:, ids] = 0.0
+        self._prev_joint_vel[ids] = qvel[:, 6:]
+        self.episode_length_buf[torch.as_tensor(ids)] = 0
+
+    def _references(self) -> ReferenceSample:
+        return self.library.sample(self._trajectory, self._t)
+
+    # observations -----------------------------------------------------------------------------------------------
+    def _observe(self, s: Sensing, ref: ReferenceSample) -> TensorDict:
+        noise = observation_noise(self.cfg.randomization, self.rng, self.num_envs)
+        ref_rot = quat_to_matrix(ref.base_quat)
+        values = {
+            "base_lin_vel": s.base_lin_vel_local + noise["base_lin_vel"],
+            "base_ang_vel": s.base_ang_vel_local + noise["base_ang_vel"],
+            "projected_gravity": s.projected_gravity + noise["projected_gravity"],
+            "joint_pos_history": self._joint_history.flat(),
+            "joint_vel": s.joint_vel + noise["joint_vel"],
+            "ref_ee_pos": _in_base_frame(ref.ee_pos, s.base_pos, s.base_quat) + noise["ref_ee_pos"],
+            "action_history": self._action_history.flat(),
+            "arm_torque": s.arm_torque,
+            "ref_contact_force": ref.contact_force_n + noise["ref_contact_force"],
+            "base_pos": s.base_pos,
+            "base_ori": orientation_error(np.broadcast_to(IDENTITY_QUAT, s.base_quat.shape), s.base_quat),
+            "ee_pos": _in_base_frame(s.ee_pos, s.base_pos, s.base_quat),
+            "ref_base_pos": ref.base_pos,
+            "ref_base_ori": orientation_error(np.broadcast_to(IDENTITY_QUAT, ref.base_quat.shape), ref.base_quat),
+            "ref_base_lin_vel": np.einsum("nji,nj->ni", ref_rot, ref.base_lin_vel_world),
+            "ref_base_ang_vel": ref.base_ang_vel_local,
+            "ref_joint_pos": ref.joint_pos,
+            "ref_arm_torque": ref.arm_torque,
+            "contact_force": s.palm_force,
+            "pd_gains": np.concatenate([self._kp, self._kd], 1),
+            "motor_strength": self._strength,
+        }
+        return TensorDict({group: torch.from_numpy(np.concatenate([values[t.name] for t in terms], 1)).float()
+                           for group, terms in self._terms.items()}, batch_size=[self.num_envs])
+
+    def get_observations(self) -> TensorDict:
+        return self._obs
+
+    # stepping ---------------------------------------------------------------------------------------------------
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        action = np.clip(actions.detach().cpu().numpy().astype(float), -10.0, 10.0)
+        self._actions = np.stack([action, self._actions[0], self._actions[1]])
+        applied = self._delay(action)
+        self.sim.step(self.sim.default_joint_pos + self.cfg.action_scale * applied)
+        self._t += CONTROL_DT_S
+        self.episode_length_buf += 1
+        s, ref = self.sim.sense(), self._references()
+        total, terms = rewards(self._reward_inputs(s, ref), self.variant)
+        self._prev_joint_vel = s.joint_vel
+        fell = (s.base_pos[:, 2] < self.cfg.min_base_height_m) | (-s.projected_gravity[:, 2] < self.cfg.max_tilt_cos)
+        lost = np.linalg.norm(s.ee_pos[:, :2] - ref.ee_pos[:, :2], axis=-1).max(axis=1) > self.cfg.max_ee_error_m
+        timeout = self._t >= self.library.duration_s(self._trajectory)
+        done = fell | lost | timeout
+        self._joint_history.push(s.joint_pos + observation_noise(self.cfg.randomization, self.rng, 1)["joint_pos"])
+        self._action_history.push(action)
+        extras = {"time_outs": torch.from_numpy(timeout & ~(fell | lost)),
+                  "log": {f"/reward/{k}": float(v.mean()) for k, v in terms.items()}
+                  | {"/termination/fell": float(fell.mean()), "/termination/lost_reference": float(lost.mean()),
+                     "/tracking/contact_force_error_n": float(np.abs(s.palm_force - ref.contact_force_n).mean())}}
+        if done.any():
+            self._reset(np.flatnonzero(done))
+            s, ref = self.sim.sense(), self._references()
+        self._obs = self._observe(s, ref)
+        return self._obs, torch.from_numpy(total).float(), torch.from_numpy(done), extras
+
+    def _reward_inputs(self, s: Sensing, ref: ReferenceSample) -> RewardInputs:
+        ref_rot = quat_to_matrix(ref.base_quat)
+        return RewardInputs(
+            joint_pos=s.joint_pos, ref_joint_pos=ref.joint_pos,
+            base_pos=s.base_pos, ref_base_pos=ref.base_pos,
+            base_ori_error=orientation_error(ref.base_quat, s.base_quat),
+            base_lin_vel=s.base_lin_vel_local,
+            ref_base_lin_vel=np.einsum("nji,nj->ni", ref_rot, ref.base_lin_vel_world),
+            base_ang_vel=s.base_ang_vel_local, ref_base_ang_vel=ref.base_ang_vel_local,
+            ee_pos=s.ee_pos.reshape(self.num_envs, -1), ref_ee_pos=ref.ee_pos.reshape(self.num_envs, -1),
+            arm_torque=s.arm_torque, ref_arm_torque=ref.arm_torque,
+            contact_force=s.palm_force, ref_contact_force=ref.contact_force_n,
+            action=self._actions[0], action_prev=self._actions[1], action_prev2=self._actions[2],
+            joint_torque=s.joint_torque, torque_limit=self._torque_limit,
+            joint_acc=(s.joint_vel - self._prev_joint_vel) / CONTROL_DT_S,
+        )
+
+    def close(self) -> None:
+        self.sim.close()
