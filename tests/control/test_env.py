@@ -1,7 +1,6 @@
 """The force-tracking environment: the paper's observation layout per variant, finite rewards, reproducible
 seeded rollouts, rsl-rl's asymmetric actor-critic wiring."""
 
-import numpy as np
 import pytest
 import torch
 
