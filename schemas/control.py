@@ -57,3 +57,24 @@ class ControlEnvConfig(BaseModel):
     max_tilt_cos: float = Field(0.7, gt=0, le=1, description="fallen when the base z axis is this far from up")
     max_ee_error_m: float = Field(0.25, gt=0, description="terminate when a hand is this far from its reference")
     randomization: Randomization = Randomization()
+
+
+class PPOSettings(BaseModel):
+    """rsl-rl PPO settings (the anchors are the G1 settings of mjlab / MuJoCo Playground: 24 steps per env,
+    5 epochs x 4 mini-batches, lr 1e-3 adaptive, gamma 0.99, lambda 0.95, clip 0.2, entropy 0.005)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    num_envs: int = Field(256, ge=1)
+    iterations: int = Field(1000, ge=1)
+    num_steps_per_env: int = Field(24, ge=1)
+    hidden_dims: tuple[int, ...] = (512, 256, 128)
+    init_noise_std: float = Field(1.0, gt=0)
+    learning_rate: float = Field(1e-3, gt=0)
+    num_learning_epochs: int = Field(5, ge=1)
+    num_mini_batches: int = Field(4, ge=1)
+    gamma: float = Field(0.99, gt=0, le=1)
+    lam: float = Field(0.95, gt=0, le=1)
+    clip_param: float = Field(0.2, gt=0)
+    entropy_coef: float = Field(0.005, ge=0)
+    desired_kl: float = Field(0.01, gt=0)

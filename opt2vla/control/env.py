@@ -32,6 +32,25 @@ N_JOINTS = len(g1.JOINT_NAMES)
 IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
 
 
+class RunningStats:
+    """Means of per-step quantities since the last ``clear`` (training curves)."""
+
+    def __init__(self) -> None:
+        self.sums: dict[str, float] = {}
+        self.counts: dict[str, int] = {}
+
+    def add(self, key: str, values: np.ndarray) -> None:
+        self.sums[key] = self.sums.get(key, 0.0) + float(np.sum(values))
+        self.counts[key] = self.counts.get(key, 0) + int(np.size(values))
+
+    def mean(self, key: str) -> float:
+        return self.sums.get(key, 0.0) / max(self.counts.get(key, 0), 1)
+
+    def clear(self) -> None:
+        self.sums.clear()
+        self.counts.clear()
+
+
 def _in_base_frame(points: np.ndarray, base_pos: np.ndarray, base_quat: np.ndarray) -> np.ndarray:
     """World points (N, k, 3) in the base frame, flattened to (N, 3k)."""
     rot = quat_to_matrix(base_quat)
@@ -71,6 +90,7 @@ class ForceTrackingEnv(VecEnv):
         self._trajectory = np.zeros(num_envs, dtype=int)
         self._t = np.zeros(num_envs)
         self._terms = group_terms(self.variant)
+        self.stats = RunningStats()
         self._reset(np.arange(num_envs))
         self._obs = self._observe(self.sim.sense(), self._references())
 
@@ -149,6 +169,10 @@ class ForceTrackingEnv(VecEnv):
         lost = np.linalg.norm(s.ee_pos[:, :2] - ref.ee_pos[:, :2], axis=-1).max(axis=1) > self.cfg.max_ee_error_m
         timeout = self._t >= self.library.duration_s(self._trajectory)
         done = fell | lost | timeout
+        in_contact = ref.hand_in_contact
+        self.stats.add("reward_per_step", total)
+        self.stats.add("fall_rate", fell)
+        self.stats.add("contact_force_error_n", np.abs(s.palm_force - ref.contact_force_n)[in_contact])
         self._joint_history.push(s.joint_pos + observation_noise(self.cfg.randomization, self.rng, 1)["joint_pos"])
         self._action_history.push(action)
         extras = {"time_outs": torch.from_numpy(timeout & ~(fell | lost)),

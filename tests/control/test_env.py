@@ -6,18 +6,7 @@ import torch
 
 from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.observations import OBS_GROUPS, group_dims
-from opt2vla.control.references import ReferenceLibrary
-from opt2vla.trajopt.library import Case, solve_group, tables
 from schemas.control import Variant
-from schemas.skills import BoxPickupParams
-from schemas.trajopt import TrajOptConfig
-
-
-@pytest.fixture(scope="module")
-def library():
-    cases = [Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), f) for f in (8.0, 14.0)]
-    knots, _ = tables(solve_group(cases, TrajOptConfig()))
-    return ReferenceLibrary(knots)
 
 
 def _rollout(library, variant, seed, steps=30):
