@@ -13,4 +13,19 @@ import opt2vla  # noqa: E402,F401  (chooses the OpenGL backend before mujoco is 
 
 torch.set_num_threads(1)
 
+import pytest  # noqa: E402
+
+from opt2vla.control.references import ReferenceLibrary  # noqa: E402
+from opt2vla.trajopt.library import Case, solve_group, tables  # noqa: E402
+from schemas.skills import BoxPickupParams  # noqa: E402
+from schemas.trajopt import TrajOptConfig  # noqa: E402
 from tests.storage.seaweed import s3_server  # noqa: E402,F401  (one SeaweedFS for the whole session)
+
+
+@pytest.fixture(scope="session")
+def library() -> ReferenceLibrary:
+    """A small real reference library: two pickup trajectories (8 and 14 N) solved with whole-body TO."""
+    cases = [Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), f) for f in (8.0, 14.0)]
+    knots, _ = tables(solve_group(cases, TrajOptConfig()))
+    return ReferenceLibrary(knots)
+

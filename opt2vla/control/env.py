@@ -60,15 +60,25 @@ def _in_base_frame(points: np.ndarray, base_pos: np.ndarray, base_quat: np.ndarr
 
 class ForceTrackingEnv(VecEnv):
     def __init__(self, skill: str, library: ReferenceLibrary, variant: Variant, num_envs: int,
-                 config: ControlEnvConfig | None = None, seed: int = 0, n_workers: int | None = None):
+                 config: ControlEnvConfig | None = None, seed: int = 0, n_workers: int | None = None,
+                 trajectories: np.ndarray | None = None):
+        """``trajectories``: one library index per environment, replayed at every reset (evaluation); by default
+        each environment draws among its scene's trajectories."""
         self.cfg = config or ControlEnvConfig()
         self.variant = Variant(variant)
         self.library = library
         self.num_envs, self.num_actions, self.device = num_envs, N_JOINTS, "cpu"
         keys = [json.dumps(s, sort_keys=True) for s in library.scenes]
         scenes = list(dict.fromkeys(keys))
-        self._trajectories_of = [np.array([i for i, k in enumerate(keys) if k == scene]) for scene in scenes]
-        self._scene_of_env = np.arange(num_envs) % len(scenes)
+        if trajectories is None:
+            self._trajectories_of = [np.array([i for i, k in enumerate(keys) if k == scene]) for scene in scenes]
+            self._scene_of_env = np.arange(num_envs) % len(scenes)
+        else:
+            if len(trajectories) != num_envs:
+                raise ValueError(f"{len(trajectories)} trajectories given for {num_envs} environments")
+            self._trajectories_of = [np.array([int(i)]) for i in trajectories]
+            self._scene_of_env = np.arange(num_envs)
+            scenes = [keys[int(i)] for i in trajectories]
         sk = get_skill(skill)
         params = [sk.params_type(**json.loads(scenes[s])) for s in self._scene_of_env]
         self.sim = BatchedSim(sk, params, n_workers=n_workers, seed=seed)
@@ -179,6 +189,7 @@ class ForceTrackingEnv(VecEnv):
                   "log": {f"/reward/{k}": float(v.mean()) for k, v in terms.items()}
                   | {"/termination/fell": float(fell.mean()), "/termination/lost_reference": float(lost.mean()),
                      "/tracking/contact_force_error_n": float(np.abs(s.palm_force - ref.contact_force_n).mean())}}
+        self.last_sensing, self.last_reference = s, ref
         if done.any():
             self._reset(np.flatnonzero(done))
             s, ref = self.sim.sense(), self._references()
