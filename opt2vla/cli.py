@@ -340,6 +340,27 @@ def bench_to(
     _print_result(run(preset), as_json, f"TO solve times ({preset})")
 
 
+@bench_app.command("ppo")
+def bench_ppo(
+    as_json: Annotated[bool, typer.Option("--json", help="print only the JSON result")] = False,
+    skill: Annotated[str, typer.Option(help="skill whose smoke reference library drives the env")] = "box_pickup",
+    num_envs: Annotated[int, typer.Option(min=2, help="environments")] = 128,
+    iterations: Annotated[int, typer.Option(min=1, help="timed PPO iterations (after one warm-up)")] = 3,
+) -> None:
+    """PPO control steps/s including updates vs the raw physics ceiling (mj_step/s on the same cores / 5)."""
+    from opt2vla.control.benchmark import bench_ppo as run
+    from opt2vla.control.references import ReferenceLibrary
+    from opt2vla.skills import get_skill
+    from opt2vla.trajopt.library import case_groups, solve_group, tables
+    from schemas.presets import get_preset
+
+    get_skill(skill)
+    config = get_preset("smoke").to_generation[skill]
+    results = [r for group in case_groups(config) for r in solve_group(group, config.solver)]
+    knots, _ = tables(results)
+    _print_result(run(ReferenceLibrary(knots), skill, num_envs, iterations), as_json, "PPO throughput")
+
+
 @bench_app.command("factory")
 def bench_factory(
     as_json: Annotated[bool, typer.Option("--json", help="print only the JSON result")] = False,

@@ -16,7 +16,7 @@ def run(*args: str) -> subprocess.CompletedProcess:
 
 @pytest.mark.parametrize("command", [[], ["scene"], ["scene", "render"], ["robot", "check"], ["bench", "sim"],
                                      ["bench", "render"], ["factory"], ["stage", "to"], ["artifacts", "list"],
-                                     ["serve"], ["replay"], ["bench", "to"], ["bench", "factory"]])
+                                     ["serve"], ["replay"], ["bench", "to"], ["bench", "factory"], ["bench", "ppo"]])
 def test_help_everywhere(command):
     done = run(*command, "--help")
     assert done.returncode == 0 and "Usage" in done.stdout
