@@ -27,3 +27,10 @@ deployments:
     parameters:
       params: {preset: local, skills: [wipe, shelf_push, box_pickup], store: .factory/store}
     work_pool: {name: factory}
+
+  - name: fct_training
+    entrypoint: flows/fct_training.py:fct_training
+    description: Force-conditioned PPO controllers (MO / FC / FCT) per skill.
+    parameters:
+      params: {preset: local, skills: [wipe, shelf_push, box_pickup], variants: [MO, FC, FCT], store: .factory/store}
+    work_pool: {name: factory}

@@ -5,6 +5,7 @@ from __future__ import annotations
 from prefect import serve
 
 from flows.factory import FactoryParams, factory
+from flows.fct_training import FctTrainingParams, fct_training
 from flows.to_generation import ToGenerationParams, to_generation
 from schemas.skills import SKILLS
 
@@ -18,6 +19,10 @@ def deployments(schedule: str | None, preset: str, store: str) -> list:
             name="to_generation",
             parameters={"params": ToGenerationParams(preset=preset, skills=list(SKILLS), store=store).model_dump()},
             description="Whole-body TO reference libraries per skill."),
+        fct_training.to_deployment(
+            name="fct_training",
+            parameters={"params": FctTrainingParams(preset=preset, store=store).model_dump(mode="json")},
+            description="Force-conditioned PPO controllers (MO / FC / FCT) per skill."),
     ]
 
 

@@ -232,6 +232,40 @@ def stage_to(
         console.print(f"{name}: {ref.digest[:12]} {ref.summary}")
 
 
+@stage_app.command("fct")
+def stage_fct(
+    skill: Annotated[list[str] | None, typer.Option("--skill", help="skill(s); default: all three")] = None,
+    variant: Annotated[list[str] | None, typer.Option("--variant", help="MO, FC or FCT; default: all")] = None,
+    preset: PresetOption = "local",
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """Train force-conditioned controllers with PPO on the skills' TO libraries (generated first if missing)."""
+    from opt2vla.skills import get_skill
+    from schemas.control import Variant
+    from schemas.presets import get_preset
+    from schemas.skills import SKILLS
+
+    skills = list(skill or SKILLS)
+    for name in skills:
+        get_skill(name)
+    allowed = [v.value for v in Variant]
+    bad = [v for v in variant or [] if v not in allowed]
+    if bad:
+        raise ConfigError(f"unknown variant {bad[0]!r} (allowed: {', '.join(allowed)})")
+    variants = [Variant(v) for v in (variant or allowed)]
+    get_preset(preset)
+    url = _open_checked_store(store, s3_endpoint_url).url
+
+    def call():
+        from flows.fct_training import FctTrainingParams, fct_training
+
+        return fct_training(FctTrainingParams(preset=preset, skills=skills, variants=variants, store=url))
+
+    for key, ref in _run_flow(call).items():
+        console.print(f"{key}: {ref.digest[:12]} {ref.summary}")
+
+
 def _resolve(store, stage: str, digest: str) -> dict:
     from storage import list_artifacts
 

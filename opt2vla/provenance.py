@@ -23,3 +23,4 @@ def code_version(*packages: str) -> str:
 
 
 TO_GENERATION_PACKAGES = ("opt2vla.trajopt", "opt2vla.robot", "opt2vla.skills", "schemas")
+FCT_TRAINING_PACKAGES = ("opt2vla.control", "opt2vla.sim", "opt2vla.robot", "opt2vla.skills", "schemas")

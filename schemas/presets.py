@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from schemas.control import PPOSettings
 from schemas.errors import ConfigError
 from schemas.to_generation import BoxPickupGrid, ShelfPushGrid, ToGenerationConfig, WipeGrid
 
@@ -18,6 +19,7 @@ class Preset(BaseModel):
     name: str
     seed: int = Field(0, description="seed recorded in every manifest")
     to_generation: dict[str, ToGenerationConfig]
+    fct_training: PPOSettings = PPOSettings()
 
 
 def _to(wipe: WipeGrid, shelf: ShelfPushGrid, pickup: BoxPickupGrid) -> dict[str, ToGenerationConfig]:
@@ -38,25 +40,26 @@ PRESETS: dict[str, Preset] = {
         WipeGrid(forces_n=(5.0, 15.0)),
         ShelfPushGrid(forces_n=(5.0, 15.0)),
         BoxPickupGrid(forces_n=(5.0, 15.0), masses_kg=(1.0,)),
-    )),
+    ), fct_training=PPOSettings(num_envs=4, iterations=2, num_steps_per_env=8, hidden_dims=(32, 32),
+                                num_learning_epochs=1, num_mini_batches=1)),
     "local": Preset(name="local", to_generation=_to(
         WipeGrid(forces_n=_LOCAL_FORCES, table_heights_m=(0.66, 0.67, 0.68)),
         ShelfPushGrid(forces_n=_LOCAL_FORCES, box_offsets_m=((0.0, 0.0), (0.03, 0.0), (0.0, 0.03), (-0.02, -0.02))),
         BoxPickupGrid(forces_n=(3.0, *_LOCAL_FORCES[1:]), box_offsets_m=((0.0, 0.0), (0.02, 0.02))),
-    )),
+    ), fct_training=PPOSettings(num_envs=64, iterations=30)),
     "bench": Preset(name="bench", to_generation=_to(
         WipeGrid(forces_n=_BENCH_FORCES, table_heights_m=(0.66, 0.67, 0.68), stroke_angles_deg=(-20.0, 0.0, 20.0)),
         ShelfPushGrid(forces_n=_BENCH_FORCES, box_offsets_m=_SHELF_POSITIONS),
         BoxPickupGrid(forces_n=(3.0, *_BENCH_FORCES[4:]),
                       box_offsets_m=((0.0, 0.0), (0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02))),
-    )),
+    ), fct_training=PPOSettings(num_envs=256, iterations=1500)),
     "paper": Preset(name="paper", to_generation=_to(
         WipeGrid(forces_n=_PAPER_FORCES, table_heights_m=(0.66, 0.665, 0.67, 0.675, 0.68),
                  stroke_angles_deg=(-25.0, -12.5, 0.0, 12.5, 25.0)),
         ShelfPushGrid(forces_n=_PAPER_FORCES, box_offsets_m=_SHELF_POSITIONS),
         BoxPickupGrid(forces_n=_PAPER_FORCES, box_offsets_m=tuple((dx, dy) for dx in (-0.02, 0.0, 0.02)
                                                                    for dy in (-0.02, 0.0, 0.02))),
-    )),
+    ), fct_training=PPOSettings(num_envs=4096, iterations=5000)),
 }
 
 

@@ -15,7 +15,7 @@ def run(*args: str) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("command", [[], ["scene"], ["scene", "render"], ["robot", "check"], ["bench", "sim"],
-                                     ["bench", "render"], ["factory"], ["stage", "to"], ["artifacts", "list"],
+                                     ["bench", "render"], ["factory"], ["stage", "to"], ["stage", "fct"], ["artifacts", "list"],
                                      ["serve"], ["replay"], ["bench", "to"], ["bench", "factory"], ["bench", "ppo"]])
 def test_help_everywhere(command):
     done = run(*command, "--help")
@@ -55,3 +55,8 @@ def test_robot_check_prints_json_last():
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout.strip().splitlines()[-1])
     assert result["n_actuated"] == 29 and result["max_abs_ee_pos_err_m"] <= 1e-9
+
+
+def test_unknown_variant_is_named_with_the_allowed_ones(tmp_path):
+    done = run("stage", "fct", "--variant", "XYZ", "--store", str(tmp_path / "store"))
+    assert done.returncode == 2 and "unknown variant 'XYZ' (allowed: MO, FC, FCT)" in done.stderr
