@@ -14,9 +14,12 @@ def run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=300)
 
 
-@pytest.mark.parametrize("command", [[], ["scene"], ["scene", "render"], ["robot", "check"], ["bench", "sim"],
-                                     ["bench", "render"], ["factory"], ["stage", "to"], ["stage", "fct"], ["artifacts", "list"],
-                                     ["serve"], ["replay"], ["bench", "to"], ["bench", "factory"], ["bench", "ppo"]])
+HELP_COMMANDS = [[], ["scene"], ["scene", "render"], ["robot", "check"], ["bench", "sim"], ["bench", "render"],
+                 ["factory"], ["stage", "to"], ["stage", "fct"], ["artifacts", "list"], ["serve"], ["replay"],
+                 ["bench", "to"], ["bench", "factory"], ["bench", "ppo"]]
+
+
+@pytest.mark.parametrize("command", HELP_COMMANDS)
 def test_help_everywhere(command):
     done = run(*command, "--help")
     assert done.returncode == 0 and "Usage" in done.stdout

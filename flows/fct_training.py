@@ -1,0 +1,50 @@
+"""Flow ``fct_training``: force-conditioned controllers per skill and variant, on the cached TO libraries."""
+
+from __future__ import annotations
+
+import os
+
+from prefect import flow
+from pydantic import BaseModel, Field
+
+from flows.to_generation import ToGenerationParams, to_generation
+from schemas.artifacts import ArtifactRef
+from schemas.control import Variant
+from schemas.presets import get_preset
+from schemas.skills import SKILLS
+from tasks.fct_training import existing_controller, train_fct_controller
+from tasks.to_generation import existing_library
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+class FctTrainingParams(BaseModel):
+    preset: str = Field("local", description="smoke, local, bench or paper")
+    skills: list[str] = Field(list(SKILLS), description="skills to train")
+    variants: list[Variant] = Field(list(Variant), description="MO, FC and/or FCT")
+    store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
+
+
+DEFAULT_FCT_PARAMS = FctTrainingParams()
+
+
+@flow(name="fct_training", log_prints=True)
+def fct_training(params: FctTrainingParams = DEFAULT_FCT_PARAMS) -> dict[str, ArtifactRef]:
+    """Train each (skill, variant) with PPO on its skill's reference library (generated first if missing).
+    Trainings run one after another: each already uses both cores."""
+    preset = get_preset(params.preset)
+    libraries = {s: existing_library(preset.to_generation[s], params.store) for s in params.skills}
+    missing = [s for s, ref in libraries.items() if ref is None]
+    if missing:
+        libraries |= to_generation(ToGenerationParams(preset=params.preset, skills=missing, store=params.store))
+    controllers: dict[str, ArtifactRef] = {}
+    for skill in params.skills:
+        for variant in params.variants:
+            key = f"{skill}/{Variant(variant).value}"
+            ref = existing_controller(skill, variant, preset.fct_training, libraries[skill], params.store)
+            if ref is None:
+                ref = train_fct_controller(skill, variant, preset.fct_training, libraries[skill], params.store,
+                                           preset.seed)
+            controllers[key] = ref
+            print(f"{key}: controller {ref.digest[:12]} {ref.summary}")
+    return controllers

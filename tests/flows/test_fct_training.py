@@ -1,0 +1,20 @@
+"""The FCT-training stage through Prefect: trains on the library artifact, exports, and is cached."""
+
+from storage import list_artifacts, open_store, verify_artifact
+
+
+def test_fct_training_trains_exports_and_caches(prefect_api, tmp_path):
+    from flows.fct_training import FctTrainingParams, fct_training
+    from schemas.control import Variant
+
+    store = str(tmp_path / "store")
+    params = FctTrainingParams(preset="smoke", skills=["box_pickup"], variants=[Variant.MO], store=store)
+    first = fct_training(params)
+    ref = first["box_pickup/MO"]
+    (manifest,) = list_artifacts(open_store(store), "fct_training")
+    assert {"checkpoint.pt", "policy.pt", "policy.onnx", "training_curves.png", "curves.json"} <= set(manifest["files"])
+    to_digest = list_artifacts(open_store(store), "to_generation")[0]["digest"]
+    assert manifest["upstream"] == {"to_generation": to_digest}
+    assert verify_artifact(open_store(store), "fct_training", ref.digest) == []
+    again = fct_training(params)
+    assert again == first
