@@ -205,14 +205,13 @@ def factory(
     console.print(f"artifacts in {url}: `opt2vla artifacts list --store {store}`")
 
 
-@stage_app.command("to")
-def stage_to(
-    skill: Annotated[list[str] | None, typer.Option("--skill", help="skill(s); default: all three")] = None,
-    preset: PresetOption = "local",
-    store: StoreOption = DEFAULT_STORE,
-    s3_endpoint_url: EndpointOption = None,
-) -> None:
-    """Whole-body TO over the preset's force and scene grid: one reference library per skill."""
+SkillsOption = Annotated[list[str] | None, typer.Option("--skill", help="skill(s); default: all three")]
+
+
+def _checked_stage_inputs(
+    skill: list[str] | None, preset: str, store: str, endpoint: str | None
+) -> tuple[list[str], str]:
+    """Validate the skills and the preset and open the store, before any server starts: (skills, store URL)."""
     from opt2vla.skills import get_skill
     from schemas.presets import get_preset
     from schemas.skills import SKILLS
@@ -221,49 +220,56 @@ def stage_to(
     for name in skills:
         get_skill(name)
     get_preset(preset)
-    url = _open_checked_store(store, s3_endpoint_url).url
+    return skills, _open_checked_store(store, endpoint).url
+
+
+def _print_refs(refs: dict) -> None:
+    for name, ref in refs.items():
+        console.print(f"{name}: {ref.digest[:12]} {ref.summary}")
+
+
+@stage_app.command("to")
+def stage_to(
+    skill: SkillsOption = None,
+    preset: PresetOption = "local",
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """Whole-body TO over the preset's force and scene grid: one reference library per skill."""
+    skills, url = _checked_stage_inputs(skill, preset, store, s3_endpoint_url)
 
     def call():
         from flows.to_generation import ToGenerationParams, to_generation
 
         return to_generation(ToGenerationParams(preset=preset, skills=skills, store=url))
 
-    for name, ref in _run_flow(call).items():
-        console.print(f"{name}: {ref.digest[:12]} {ref.summary}")
+    _print_refs(_run_flow(call))
 
 
 @stage_app.command("fct")
 def stage_fct(
-    skill: Annotated[list[str] | None, typer.Option("--skill", help="skill(s); default: all three")] = None,
+    skill: SkillsOption = None,
     variant: Annotated[list[str] | None, typer.Option("--variant", help="MO, FC or FCT; default: all")] = None,
     preset: PresetOption = "local",
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
 ) -> None:
     """Train force-conditioned controllers with PPO on the skills' TO libraries (generated first if missing)."""
-    from opt2vla.skills import get_skill
     from schemas.control import Variant
-    from schemas.presets import get_preset
-    from schemas.skills import SKILLS
 
-    skills = list(skill or SKILLS)
-    for name in skills:
-        get_skill(name)
     allowed = [v.value for v in Variant]
     bad = [v for v in variant or [] if v not in allowed]
     if bad:
         raise ConfigError(f"unknown variant {bad[0]!r} (allowed: {', '.join(allowed)})")
     variants = [Variant(v) for v in (variant or allowed)]
-    get_preset(preset)
-    url = _open_checked_store(store, s3_endpoint_url).url
+    skills, url = _checked_stage_inputs(skill, preset, store, s3_endpoint_url)
 
     def call():
         from flows.fct_training import FctTrainingParams, fct_training
 
         return fct_training(FctTrainingParams(preset=preset, skills=skills, variants=variants, store=url))
 
-    for key, ref in _run_flow(call).items():
-        console.print(f"{key}: {ref.digest[:12]} {ref.summary}")
+    _print_refs(_run_flow(call))
 
 
 def _resolve(store, stage: str, digest: str) -> dict:
