@@ -10,7 +10,7 @@ export OMP_NUM_THREADS ?= 1
 export PREFECT_SERVER_ANALYTICS_ENABLED := false
 export HF_HUB_OFFLINE := 1
 
-.PHONY: test factory install lint clean
+.PHONY: test factory bench-results install lint clean
 
 install: $(STAMP)
 
@@ -26,6 +26,12 @@ test: $(STAMP)
 
 factory: $(STAMP)
 	$(VENV)/bin/opt2vla factory --preset $(PRESET) --store $(STORE)
+
+# The bench preset's controllers and their Table I (hours on 2 cores; cached stage by stage, so it resumes).
+bench-results: $(STAMP)
+	$(VENV)/bin/opt2vla stage to --preset bench --store $(STORE)
+	$(VENV)/bin/opt2vla stage fct --preset bench --store $(STORE)
+	$(VENV)/bin/opt2vla eval forces --preset bench --store $(STORE) --out results
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check opt2vla schemas storage tasks flows tests

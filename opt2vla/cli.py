@@ -27,11 +27,13 @@ scene_app = typer.Typer(help="Build and look at the skill scenes.", no_args_is_h
 stage_app = typer.Typer(help="Run one factory stage alone (cached like every stage).", no_args_is_help=True)
 artifacts_app = typer.Typer(help="Stored artifacts: list, show, verify.", no_args_is_help=True)
 robot_app = typer.Typer(help="The G1 model: MuJoCo and Pinocchio.", no_args_is_help=True)
+eval_app = typer.Typer(help="Evaluate trained controllers with the paper's protocol.", no_args_is_help=True)
 bench_app = typer.Typer(help="Benchmarks; each prints one JSON object as its last line.", no_args_is_help=True)
 app.add_typer(scene_app, name="scene")
 app.add_typer(stage_app, name="stage")
 app.add_typer(artifacts_app, name="artifacts")
 app.add_typer(robot_app, name="robot")
+app.add_typer(eval_app, name="eval")
 app.add_typer(bench_app, name="bench")
 console = Console(stderr=True, soft_wrap=True)
 
@@ -246,22 +248,29 @@ def stage_to(
     _print_refs(_run_flow(call))
 
 
-@stage_app.command("fct")
-def stage_fct(
-    skill: SkillsOption = None,
-    variant: Annotated[list[str] | None, typer.Option("--variant", help="MO, FC or FCT; default: all")] = None,
-    preset: PresetOption = "local",
-    store: StoreOption = DEFAULT_STORE,
-    s3_endpoint_url: EndpointOption = None,
-) -> None:
-    """Train force-conditioned controllers with PPO on the skills' TO libraries (generated first if missing)."""
+VariantsOption = Annotated[list[str] | None, typer.Option("--variant", help="MO, FC or FCT; default: all")]
+
+
+def _checked_variants(variant: list[str] | None) -> list:
     from schemas.control import Variant
 
     allowed = [v.value for v in Variant]
     bad = [v for v in variant or [] if v not in allowed]
     if bad:
         raise ConfigError(f"unknown variant {bad[0]!r} (allowed: {', '.join(allowed)})")
-    variants = [Variant(v) for v in (variant or allowed)]
+    return [Variant(v) for v in (variant or allowed)]
+
+
+@stage_app.command("fct")
+def stage_fct(
+    skill: SkillsOption = None,
+    variant: VariantsOption = None,
+    preset: PresetOption = "local",
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """Train force-conditioned controllers with PPO on the skills' TO libraries (generated first if missing)."""
+    variants = _checked_variants(variant)
     skills, url = _checked_stage_inputs(skill, preset, store, s3_endpoint_url)
 
     def call():
@@ -270,6 +279,29 @@ def stage_fct(
         return fct_training(FctTrainingParams(preset=preset, skills=skills, variants=variants, store=url))
 
     _print_refs(_run_flow(call))
+
+
+@eval_app.command("forces")
+def eval_forces(
+    skill: SkillsOption = None,
+    variant: VariantsOption = None,
+    preset: PresetOption = "local",
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+    out: Annotated[Path | None, typer.Option(help="output folder; default results/eval-PRESET")] = None,
+    seed: Annotated[int, typer.Option(help="evaluation seed (reset noise)")] = 0,
+) -> None:
+    """Force tracking of the preset's trained controllers (the paper's Table I): every library trajectory once with
+    the controller in the loop and only the reset noise; prints the table and writes JSON, markdown and figures."""
+    from tasks.force_evaluation import evaluate_preset
+
+    variants = _checked_variants(variant)
+    skills, url = _checked_stage_inputs(skill, preset, store, s3_endpoint_url)
+    out_dir = out or Path("results") / f"eval-{preset}"
+    command = "opt2vla " + " ".join(sys.argv[1:])
+    evaluate_preset(preset, url, skills, variants, out_dir, seed=seed, command=command)
+    print((out_dir / "force_tracking.md").read_text())
+    console.print(f"written to {out_dir}/: force_tracking.json, force_tracking.md, figures, provenance.json")
 
 
 def _resolve(store, stage: str, digest: str) -> dict:

@@ -11,16 +11,21 @@ from opt2vla import __version__
 
 
 @functools.cache
-def code_version(*packages: str) -> str:
-    """``<release>+<hash>``: the hash covers every ``.py`` file of the named packages (sorted, path and bytes)."""
+def code_version(*modules: str) -> str:
+    """``<release>+<hash>``: the hash covers the named modules' sources (every ``.py`` file of a package; sorted,
+    path and bytes). Stages name only what they run, so editing another stage's code keeps their artifacts."""
     digest = hashlib.sha256()
-    for package in sorted(packages):
-        root = Path(importlib.import_module(package).__file__).parent
-        for path in sorted(root.rglob("*.py")):
-            digest.update(str(path.relative_to(root.parent)).encode())
+    for name in sorted(modules):
+        module = importlib.import_module(name)
+        source = Path(module.__file__)
+        files = sorted(source.parent.rglob("*.py")) if source.name == "__init__.py" else [source]
+        top = source.parent.parent if source.name == "__init__.py" else source.parent
+        for path in files:
+            digest.update(str(path.relative_to(top)).encode())
             digest.update(path.read_bytes())
     return f"{__version__}+{digest.hexdigest()[:12]}"
 
 
-TO_GENERATION_PACKAGES = ("opt2vla.trajopt", "opt2vla.robot", "opt2vla.skills", "schemas")
-FCT_TRAINING_PACKAGES = ("opt2vla.control", "opt2vla.sim", "opt2vla.robot", "opt2vla.skills", "schemas")
+_SCENES = ("opt2vla.robot", "opt2vla.skills", "opt2vla.geometry", "schemas.skills")
+TO_GENERATION_PACKAGES = ("opt2vla.trajopt", *_SCENES, "schemas.trajopt", "schemas.to_generation", "schemas.tables")
+FCT_TRAINING_PACKAGES = ("opt2vla.control", "opt2vla.sim.batched", *_SCENES, "schemas.control")

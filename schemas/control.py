@@ -14,8 +14,6 @@ class Variant(StrEnum):
     FCT = "FCT"
 
 
-
-
 class Randomization(BaseModel):
     """The paper's domain-randomization table (standard deviations of additive Gaussian noise; uniform ranges)."""
 
@@ -61,12 +59,14 @@ class ControlEnvConfig(BaseModel):
 
 class PPOSettings(BaseModel):
     """rsl-rl PPO settings (the anchors are the G1 settings of mjlab / MuJoCo Playground: 24 steps per env,
-    5 epochs x 4 mini-batches, lr 1e-3 adaptive, gamma 0.99, lambda 0.95, clip 0.2, entropy 0.005)."""
+    5 epochs x 4 mini-batches, lr 1e-3 adaptive, gamma 0.99, lambda 0.95, clip 0.2, entropy 0.005, observation
+    normalization), plus an optional imitation warm start of the actor on the TO commands, which the CPU presets
+    use because they cannot afford the paper's sample budget."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     num_envs: int = Field(256, ge=1)
-    iterations: int = Field(1000, ge=1)
+    iterations: int = Field(1000, ge=0)
     num_steps_per_env: int = Field(24, ge=1)
     hidden_dims: tuple[int, ...] = (512, 256, 128)
     init_noise_std: float = Field(1.0, gt=0)
@@ -78,3 +78,16 @@ class PPOSettings(BaseModel):
     clip_param: float = Field(0.2, gt=0)
     entropy_coef: float = Field(0.005, ge=0)
     desired_kl: float = Field(0.01, gt=0)
+    obs_normalization: bool = Field(True, description="rsl-rl's running normalization of actor and critic inputs")
+    imitation_rounds: int = Field(0, ge=0, description=(
+        "warm start before PPO: DAgger rounds of one episode per env on the TO commands, the first executing the "
+        "TO command, later ones the actor (0 = none; FCT imitates the TO torques too, MO and FC the TO joint "
+        "positions only)"))
+    imitation_epochs: int = Field(10, ge=1)
+    imitation_learning_rate: float = Field(1e-3, gt=0)
+    critic_warmup_iterations: int = Field(0, ge=0, description=(
+        "PPO iterations with the actor frozen after the warm start, so the first policy gradients use a fitted "
+        "critic instead of undoing the imitation"))
+    imitation_action_noise: float = Field(0.2, ge=0, description="std of the noise added to the executed TO "
+                                                                  "command, so the data covers recoveries")
+    torch_threads: int = Field(2, ge=1, description="torch threads for the PPO update (collection is physics-bound)")

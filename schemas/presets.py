@@ -33,6 +33,9 @@ def _to(wipe: WipeGrid, shelf: ShelfPushGrid, pickup: BoxPickupGrid) -> dict[str
 _LOCAL_FORCES = (2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5, 20.0)
 _BENCH_FORCES = tuple(float(f) for f in range(1, 21))
 _PAPER_FORCES = tuple(f / 2 for f in range(1, 41))
+# CPU presets: DAgger warm start on the TO commands, then a short PPO fine-tune with small exploration noise
+_FINE_TUNE_STD = 0.1
+_FINE_TUNE_LR = 1e-4
 _SHELF_POSITIONS = tuple((dx, dy) for dx in (-0.02, 0.0, 0.02) for dy in (-0.03, 0.0, 0.03)) + ((0.03, 0.03),)
 
 PRESETS: dict[str, Preset] = {
@@ -41,18 +44,21 @@ PRESETS: dict[str, Preset] = {
         ShelfPushGrid(forces_n=(5.0, 15.0)),
         BoxPickupGrid(forces_n=(5.0, 15.0), masses_kg=(1.0,)),
     ), fct_training=PPOSettings(num_envs=4, iterations=2, num_steps_per_env=8, hidden_dims=(32, 32),
-                                num_learning_epochs=1, num_mini_batches=1)),
+                                num_learning_epochs=1, num_mini_batches=1, imitation_rounds=1, imitation_epochs=2,
+                                init_noise_std=_FINE_TUNE_STD)),
     "local": Preset(name="local", to_generation=_to(
         WipeGrid(forces_n=_LOCAL_FORCES, table_heights_m=(0.66, 0.67, 0.68)),
         ShelfPushGrid(forces_n=_LOCAL_FORCES, box_offsets_m=((0.0, 0.0), (0.03, 0.0), (0.0, 0.03), (-0.02, -0.02))),
         BoxPickupGrid(forces_n=(3.0, *_LOCAL_FORCES[1:]), box_offsets_m=((0.0, 0.0), (0.02, 0.02))),
-    ), fct_training=PPOSettings(num_envs=64, iterations=30)),
+    ), fct_training=PPOSettings(num_envs=64, iterations=10, imitation_rounds=2, critic_warmup_iterations=5,
+                                init_noise_std=_FINE_TUNE_STD, learning_rate=_FINE_TUNE_LR)),
     "bench": Preset(name="bench", to_generation=_to(
         WipeGrid(forces_n=_BENCH_FORCES, table_heights_m=(0.66, 0.67, 0.68), stroke_angles_deg=(-20.0, 0.0, 20.0)),
         ShelfPushGrid(forces_n=_BENCH_FORCES, box_offsets_m=_SHELF_POSITIONS),
         BoxPickupGrid(forces_n=(3.0, *_BENCH_FORCES[4:]),
                       box_offsets_m=((0.0, 0.0), (0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02))),
-    ), fct_training=PPOSettings(num_envs=256, iterations=1500)),
+    ), fct_training=PPOSettings(num_envs=128, iterations=50, imitation_rounds=4, critic_warmup_iterations=10,
+                                init_noise_std=_FINE_TUNE_STD, learning_rate=_FINE_TUNE_LR)),
     "paper": Preset(name="paper", to_generation=_to(
         WipeGrid(forces_n=_PAPER_FORCES, table_heights_m=(0.66, 0.665, 0.67, 0.675, 0.68),
                  stroke_angles_deg=(-25.0, -12.5, 0.0, 12.5, 25.0)),

@@ -16,9 +16,9 @@ from schemas.control import PPOSettings, Variant
 
 def bench_ppo(library: ReferenceLibrary, skill: str, num_envs: int = 128, iterations: int = 3,
               variant: Variant = Variant.FCT) -> dict:
-    torch.set_num_threads(1)
-    env = ForceTrackingEnv(skill, library, variant, num_envs, seed=0)
     settings = PPOSettings(num_envs=num_envs, iterations=iterations)
+    torch.set_num_threads(settings.torch_threads)  # as in training: the update uses both cores
+    env = ForceTrackingEnv(skill, library, variant, num_envs, seed=0)
     try:
         start = time.perf_counter()
         env.sim.step_physics(100 * SUBSTEPS)

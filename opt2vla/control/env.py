@@ -51,7 +51,7 @@ class RunningStats:
         self.counts.clear()
 
 
-def _in_base_frame(points: np.ndarray, base_pos: np.ndarray, base_quat: np.ndarray) -> np.ndarray:
+def in_base_frame(points: np.ndarray, base_pos: np.ndarray, base_quat: np.ndarray) -> np.ndarray:
     """World points (N, k, 3) in the base frame, flattened to (N, 3k)."""
     rot = quat_to_matrix(base_quat)
     local = np.einsum("nji,nkj->nki", rot, points - base_pos[:, None, :])
@@ -61,9 +61,10 @@ def _in_base_frame(points: np.ndarray, base_pos: np.ndarray, base_quat: np.ndarr
 class ForceTrackingEnv(VecEnv):
     def __init__(self, skill: str, library: ReferenceLibrary, variant: Variant, num_envs: int,
                  config: ControlEnvConfig | None = None, seed: int = 0, n_workers: int | None = None,
-                 trajectories: np.ndarray | None = None):
-        """``trajectories``: one library index per environment, replayed at every reset (evaluation); by default
-        each environment draws among its scene's trajectories."""
+                 trajectories: np.ndarray | None = None, scene_overrides: list[dict] | None = None):
+        """``trajectories``: one library index per environment, replayed at every reset (evaluation, rollouts); by
+        default each environment draws among its scene's trajectories. ``scene_overrides``: per environment, scene
+        parameters that replace the library scene's (e.g. the appearance of a recorded episode)."""
         self.cfg = config or ControlEnvConfig()
         self.variant = Variant(variant)
         self.library = library
@@ -80,8 +81,12 @@ class ForceTrackingEnv(VecEnv):
             self._scene_of_env = np.arange(num_envs)
             scenes = [keys[int(i)] for i in trajectories]
         sk = get_skill(skill)
-        params = [sk.params_type(**json.loads(scenes[s])) for s in self._scene_of_env]
-        self.sim = BatchedSim(sk, params, n_workers=n_workers, seed=seed)
+        overrides = scene_overrides or [{} for _ in range(num_envs)]
+        if len(overrides) != num_envs:
+            raise ValueError(f"{len(overrides)} scene overrides given for {num_envs} environments")
+        self._params = [sk.params_type(**(json.loads(scenes[s]) | o))
+                        for s, o in zip(self._scene_of_env, overrides, strict=True)]
+        self.sim = BatchedSim(sk, self._params, n_workers=n_workers, seed=seed)
         self.rng = np.random.default_rng(seed)
         self.max_episode_length = int(np.ceil(library.duration_s(np.arange(len(library))).max() / CONTROL_DT_S))
         self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long)
@@ -101,12 +106,16 @@ class ForceTrackingEnv(VecEnv):
         self._t = np.zeros(num_envs)
         self._terms = group_terms(self.variant)
         self.stats = RunningStats()
-        self._reset(np.arange(num_envs))
-        self._obs = self._observe(self.sim.sense(), self._references())
+        self.reset_all()
 
     # episodes ---------------------------------------------------------------------------------------------------
     def _reset(self, ids: np.ndarray) -> None:
         n, dr = len(ids), self.cfg.randomization
+        if dr.table_height_offset_m != (0.0, 0.0) and "table_height_m" in type(self._params[0]).model_fields:
+            offsets = self.rng.uniform(*dr.table_height_offset_m, n)
+            self.sim.apply_params(ids, [self._params[i].model_copy(update={
+                "table_height_m": self._params[i].table_height_m + o}) for i, o in zip(ids, offsets, strict=True)])
+        self.sim.reset(ids)  # objects back at their placement (the robot state is set below)
         self._trajectory[ids] = [self.rng.choice(self._trajectories_of[self._scene_of_env[i]]) for i in ids]
         self._t[ids] = 0.0
         ref = self.library.sample(self._trajectory[ids], self._t[ids])
@@ -128,7 +137,14 @@ class ForceTrackingEnv(VecEnv):
         self._prev_joint_vel[ids] = qvel[:, 6:]
         self.episode_length_buf[torch.as_tensor(ids)] = 0
 
-    def _references(self) -> ReferenceSample:
+    def reset_all(self) -> TensorDict:
+        """Start a new episode in every environment (after the imitation warm start)."""
+        self._reset(np.arange(self.num_envs))
+        self._obs = self._observe(self.sim.sense(), self.current_references())
+        return self._obs
+
+    def current_references(self) -> ReferenceSample:
+        """The references at every environment's current time."""
         return self.library.sample(self._trajectory, self._t)
 
     # observations -----------------------------------------------------------------------------------------------
@@ -141,13 +157,13 @@ class ForceTrackingEnv(VecEnv):
             "projected_gravity": s.projected_gravity + noise["projected_gravity"],
             "joint_pos_history": self._joint_history.flat(),
             "joint_vel": s.joint_vel + noise["joint_vel"],
-            "ref_ee_pos": _in_base_frame(ref.ee_pos, s.base_pos, s.base_quat) + noise["ref_ee_pos"],
+            "ref_ee_pos": in_base_frame(ref.ee_pos, s.base_pos, s.base_quat) + noise["ref_ee_pos"],
             "action_history": self._action_history.flat(),
             "arm_torque": s.arm_torque,
             "ref_contact_force": ref.contact_force_n + noise["ref_contact_force"],
             "base_pos": s.base_pos,
             "base_ori": orientation_error(np.broadcast_to(IDENTITY_QUAT, s.base_quat.shape), s.base_quat),
-            "ee_pos": _in_base_frame(s.ee_pos, s.base_pos, s.base_quat),
+            "ee_pos": in_base_frame(s.ee_pos, s.base_pos, s.base_quat),
             "ref_base_pos": ref.base_pos,
             "ref_base_ori": orientation_error(np.broadcast_to(IDENTITY_QUAT, ref.base_quat.shape), ref.base_quat),
             "ref_base_lin_vel": np.einsum("nji,nj->ni", ref_rot, ref.base_lin_vel_world),
@@ -172,7 +188,7 @@ class ForceTrackingEnv(VecEnv):
         self.sim.step(self.sim.default_joint_pos + self.cfg.action_scale * applied)
         self._t += CONTROL_DT_S
         self.episode_length_buf += 1
-        s, ref = self.sim.sense(), self._references()
+        s, ref = self.sim.sense(), self.current_references()
         total, terms = rewards(self._reward_inputs(s, ref), self.variant)
         self._prev_joint_vel = s.joint_vel
         fell = (s.base_pos[:, 2] < self.cfg.min_base_height_m) | (-s.projected_gravity[:, 2] < self.cfg.max_tilt_cos)
@@ -192,9 +208,17 @@ class ForceTrackingEnv(VecEnv):
         self.last_sensing, self.last_reference = s, ref
         if done.any():
             self._reset(np.flatnonzero(done))
-            s, ref = self.sim.sense(), self._references()
+            s, ref = self.sim.sense(), self.current_references()
         self._obs = self._observe(s, ref)
         return self._obs, torch.from_numpy(total).float(), torch.from_numpy(done), extras
+
+    def expert_action(self, with_torque: bool) -> np.ndarray:
+        """The TO's own command for the next control period, as an action: the reference joint positions and, with
+        ``with_torque``, the TO torques turned into a set-point shift ``u / kp`` (nominal gains), which a PD at the
+        reference pose turns back into ``u``. Used to warm-start the actor by imitation (``training.py``)."""
+        ref = self.library.sample(self._trajectory, self._t + CONTROL_DT_S)
+        target = ref.joint_pos + (ref.joint_torque / self._kp0 if with_torque else 0.0)
+        return (target - self.sim.default_joint_pos) / self.cfg.action_scale
 
     def _reward_inputs(self, s: Sensing, ref: ReferenceSample) -> RewardInputs:
         ref_rot = quat_to_matrix(ref.base_quat)

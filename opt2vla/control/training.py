@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
 from rsl_rl.runners import OnPolicyRunner  # noqa: E402
+from tensordict import TensorDict  # noqa: E402
 
 from opt2vla.control.env import ForceTrackingEnv  # noqa: E402
 from opt2vla.control.observations import OBS_GROUPS  # noqa: E402
@@ -20,7 +21,8 @@ from schemas.control import ControlEnvConfig, PPOSettings, Variant  # noqa: E402
 
 def runner_config(settings: PPOSettings) -> dict:
     """rsl-rl 5.x runner configuration (actor/critic/algorithm layout; the critic reads the privileged group)."""
-    mlp = {"hidden_dims": list(settings.hidden_dims), "activation": "elu"}
+    mlp = {"hidden_dims": list(settings.hidden_dims), "activation": "elu",
+           "obs_normalization": settings.obs_normalization}
     return {
         "num_steps_per_env": settings.num_steps_per_env,
         "save_interval": 10**9,
@@ -44,6 +46,69 @@ class TrainingResult:
     policy_onnx: Path
     curves_png: Path
     curves: dict[str, list[float]] = field(default_factory=dict)
+    imitation_mse: float | None = None
+
+
+def imitate_to_commands(runner: OnPolicyRunner, env: ForceTrackingEnv, settings: PPOSettings,
+                        generator: torch.Generator) -> float:
+    """Warm start by DAgger on the TO commands (``env.expert_action``): the first round executes the TO command
+    (with noise), later rounds the actor's own action, and every visited observation is labelled with the TO
+    command; the actor's mean is regressed on all of them after each round. Plain behaviour cloning fails here:
+    the action history makes "repeat the last action" a near-perfect fit that never follows the reference.
+
+    Written by hand because rsl-rl's distillation expects a trained teacher network; here the teacher is the TO
+    itself. FCT imitates the command with the TO torques, MO and FC the TO joint positions (no torque supervision).
+    Returns the final mean squared action error."""
+    with_torque = env.variant == Variant.FCT
+    actor = runner.alg.actor
+    optimizer = torch.optim.Adam(actor.mlp.parameters(), lr=settings.imitation_learning_rate)
+    observations: list[TensorDict] = []
+    targets: list[torch.Tensor] = []
+    loss = float("nan")
+    for round_ in range(settings.imitation_rounds):
+        obs = env.reset_all()
+        actor.eval()
+        with torch.inference_mode():
+            for _ in range(env.max_episode_length):
+                expert = torch.from_numpy(env.expert_action(with_torque)).float()
+                observations.append(obs.clone())
+                targets.append(expert)
+                executed = expert if round_ == 0 else actor(obs)
+                noise = settings.imitation_action_noise * torch.randn(expert.shape, generator=generator)
+                obs, *_ = env.step(executed + noise)
+        data, target = torch.cat(observations), torch.cat(targets)
+        if round_ == 0:
+            actor.update_normalization(data)
+        loss = _regress(actor, optimizer, data, target, settings, generator)
+    actor.obs_normalization = False  # freeze the input statistics: PPO's rollouts must not shift what was imitated
+    env.reset_all()
+    return loss
+
+
+def _regress(actor: torch.nn.Module, optimizer: torch.optim.Optimizer, data: TensorDict, target: torch.Tensor,
+             settings: PPOSettings, generator: torch.Generator) -> float:
+    batch = max(len(target) // settings.num_mini_batches, 1)
+    actor.train()
+    loss = torch.tensor(float("nan"))
+    for _ in range(settings.imitation_epochs):
+        for ids in torch.randperm(len(target), generator=generator).split(batch):
+            loss = torch.nn.functional.mse_loss(actor(data[ids]), target[ids])
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    return float(loss.detach())
+
+
+def fit_critic(runner: OnPolicyRunner, iterations: int) -> None:
+    """PPO iterations that move only the critic: the actor's parameters get no gradient, so Adam leaves them."""
+    actor = runner.alg.actor
+    for parameter in actor.parameters():
+        parameter.requires_grad_(False)
+    try:
+        runner.learn(num_learning_iterations=iterations)
+    finally:
+        for parameter in actor.parameters():
+            parameter.requires_grad_(True)
 
 
 def train_controller(skill: str, variant: Variant, library: ReferenceLibrary, settings: PPOSettings, out_dir: Path,
@@ -52,8 +117,14 @@ def train_controller(skill: str, variant: Variant, library: ReferenceLibrary, se
     out_dir.mkdir(parents=True, exist_ok=True)
     env = ForceTrackingEnv(skill, library, variant, settings.num_envs, env_config, seed=seed)
     curves: dict[str, list[float]] = {"reward_per_step": [], "contact_force_error_n": [], "fall_rate": []}
+    threads = torch.get_num_threads()
+    torch.set_num_threads(settings.torch_threads)
     try:
         runner = OnPolicyRunner(env, runner_config(settings), log_dir=None, device="cpu")
+        imitation_mse = (imitate_to_commands(runner, env, settings, torch.Generator().manual_seed(seed))
+                         if settings.imitation_rounds else None)
+        if settings.critic_warmup_iterations:
+            fit_critic(runner, settings.critic_warmup_iterations)
         for _ in range(settings.iterations):
             env.stats.clear()
             runner.learn(num_learning_iterations=1)
@@ -64,9 +135,10 @@ def train_controller(skill: str, variant: Variant, library: ReferenceLibrary, se
         runner.export_policy_to_jit(str(out_dir), "policy.pt")
         runner.export_policy_to_onnx(str(out_dir), "policy.onnx")
     finally:
+        torch.set_num_threads(threads)
         env.close()
     png = plot_curves(curves, f"{skill} {variant.value}", out_dir / "training_curves.png")
-    return TrainingResult(checkpoint, out_dir / "policy.pt", out_dir / "policy.onnx", png, curves)
+    return TrainingResult(checkpoint, out_dir / "policy.pt", out_dir / "policy.onnx", png, curves, imitation_mse)
 
 
 def plot_curves(curves: dict[str, list[float]], title: str, out: Path) -> Path:

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from opt2vla.control.env import ForceTrackingEnv
-from opt2vla.control.references import ReferenceLibrary
+from opt2vla.control.references import ReferenceLibrary, ReferenceSample
 from opt2vla.sim.batched import CONTROL_DT_S
 from schemas.control import ControlEnvConfig, Randomization, Variant
 
@@ -29,13 +29,17 @@ EVALUATION_RANDOMIZATION = Randomization(
 )
 
 
-def evaluation_trajectories(library: ReferenceLibrary, targets: tuple[float, ...] = TARGET_FORCES_N) -> np.ndarray:
+def evaluation_trajectories(library: ReferenceLibrary, targets: tuple[float, ...] | None = TARGET_FORCES_N
+                            ) -> np.ndarray:
+    if targets is None:
+        return np.arange(len(library))
     return np.flatnonzero(np.isin(library.target_force_n, targets))
 
 
 def evaluate_force_tracking(skill: str, variant: Variant, library: ReferenceLibrary,
                             policy: Callable[[torch.Tensor], torch.Tensor], seed: int = 0,
-                            targets: tuple[float, ...] = TARGET_FORCES_N) -> dict:
+                            targets: tuple[float, ...] | None = TARGET_FORCES_N) -> dict:
+    """Every library trajectory at one of ``targets`` (``None``: every level, the full sweep), one episode each."""
     index = evaluation_trajectories(library, targets)
     if index.size == 0:
         raise ValueError(f"the library has no trajectory at the target forces {targets}")
@@ -54,7 +58,7 @@ def evaluate_force_tracking(skill: str, variant: Variant, library: ReferenceLibr
             with torch.inference_mode():
                 obs, _, done, extras = env.step(policy(obs["policy"]))
             sensing, ref = env.last_sensing, env.last_reference
-            window = _sustained(skill, ref, library, index, t, hands) & alive
+            window = sustained_window(skill, ref, library, index, t, hands) & alive
             for e in np.flatnonzero(window):
                 force = sensing.palm_force[e, hands]
                 errors[e].extend(np.abs(force - library.target_force_n[index[e]]).tolist())
@@ -64,24 +68,29 @@ def evaluate_force_tracking(skill: str, variant: Variant, library: ReferenceLibr
             alive &= ~ended  # the first episode of each environment only
     finally:
         env.close()
-    episode_mae = np.array([np.mean(e) if e else np.nan for e in errors])
-    return {
-        "skill": skill,
-        "variant": variant.value,
-        "episodes": int(len(index)),
-        "episodes_with_contact_window": int(np.isfinite(episode_mae).sum()),
-        "mae_n": float(np.nanmean(episode_mae)) if np.isfinite(episode_mae).any() else float("nan"),
-        "mae_std_n": float(np.nanstd(episode_mae)) if np.isfinite(episode_mae).any() else float("nan"),
-        "fell_fraction": float(fell.mean()),
-        "per_target": {float(f): float(np.nanmean(episode_mae[library.target_force_n[index] == f]))
-                       for f in sorted(set(library.target_force_n[index]))},
-        "mean_measured_n": {float(f): float(np.mean([np.mean(m) for m, i in zip(measured, index, strict=True)
-                                                      if m and library.target_force_n[i] == f] or [np.nan]))
-                            for f in sorted(set(library.target_force_n[index]))},
-    }
+    episodes = [{"trajectory": int(i), "target_force_n": float(library.target_force_n[i]),
+                 "scene": library.scenes[i], "mae_n": float(np.mean(e)) if e else None,
+                 "mean_sq_error_n2": float(np.mean(np.square(e))) if e else None, "samples": len(e),
+                 "measured_mean_n": float(np.mean(m)) if m else None, "fell": bool(f)}
+                for i, e, m, f in zip(index, errors, measured, fell, strict=True)]
+    return {"skill": skill, "variant": Variant(variant).value, "records": episodes, **summarize(episodes)}
 
 
-def _sustained(skill: str, ref, library: ReferenceLibrary, index: np.ndarray, t: float, hands: list[int]) -> np.ndarray:
+def summarize(episodes: list[dict]) -> dict:
+    """The paper's MAE +- std: of the absolute force error over every sample of the sustained-contact windows
+    (pooled over the episodes that reached theirs); the fall rate is over all episodes."""
+    scored = [e for e in episodes if e["samples"]]
+    n = sum(e["samples"] for e in scored)
+    mae = sum(e["mae_n"] * e["samples"] for e in scored) / n if n else None
+    mean_sq = sum(e["mean_sq_error_n2"] * e["samples"] for e in scored) / n if n else None
+    return {"mae_n": mae, "std_n": float(np.sqrt(max(mean_sq - mae**2, 0.0))) if n else None,
+            "episodes": len(episodes), "scored_episodes": len(scored),
+            "fall_rate": float(np.mean([e["fell"] for e in episodes])) if episodes else None}
+
+
+def sustained_window(skill: str, ref: ReferenceSample, library: ReferenceLibrary, index: np.ndarray, t: float,
+                     hands: list[int]) -> np.ndarray:
+    """Which environments are in their sustained-contact window at time ``t``."""
     at_target = np.all(ref.hand_in_contact[:, hands], axis=1) & np.all(
         np.abs(ref.contact_force_n[:, hands] - library.target_force_n[index, None]) < 1e-6, axis=1)
     if skill == "box_pickup":

@@ -160,6 +160,13 @@ class BatchedSim:
         shard.fields["ctrl"][local] = self.default_joint_pos
         batch.forward(local)
 
+    def apply_params(self, ids: np.ndarray, params: Sequence[BaseModel]) -> None:
+        """Re-apply scene parameters to simulations ``ids`` (e.g. a per-episode table height); they take effect at
+        the next ``reset`` of those simulations. Constants are not recomputed: for poses and sizes, not masses."""
+        for i, p in zip(np.asarray(ids), params, strict=True):
+            shard = self._shard_of(int(i))
+            self.skill.apply(p, lambda name, sh=shard, j=int(i) - shard.first: sh.batch.expand(name)[j])
+
     def set_robot_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Place the robots of ``ids`` at ``qpos`` (len(ids), 36) with ``qvel`` (len(ids), 35); objects keep
         their state. Derived quantities are recomputed."""

@@ -1,6 +1,7 @@
 """The force-tracking environment: the paper's observation layout per variant, finite rewards, reproducible
 seeded rollouts, rsl-rl's asymmetric actor-critic wiring."""
 
+import numpy as np
 import pytest
 import torch
 
@@ -67,5 +68,53 @@ def test_the_critic_really_receives_the_privileged_group(library):
         actor_in = next(m for m in runner.alg.actor.modules() if isinstance(m, torch.nn.Linear)).in_features
         assert actor_in == dims["policy"] and critic_in == dims["policy"] + dims["privileged"]
         runner.learn(num_learning_iterations=2)
+    finally:
+        env.close()
+
+
+def test_the_to_command_with_torques_realizes_the_to_grip_and_the_kinematic_one_does_not(library):
+    """The TO command as a PD set-point ``q_ref + u_ref / kp`` reproduces the TO's grip force in MuJoCo (8 and
+    14 N); the TO joint positions alone barely touch the box. This is why FCT's warm start imitates the torques."""
+    from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
+    from opt2vla.sim.batched import CONTROL_DT_S
+    from schemas.control import ControlEnvConfig
+
+    grips = {}
+    for with_torque in (True, False):
+        env = ForceTrackingEnv("box_pickup", library, Variant.FCT, num_envs=2, seed=0, n_workers=2,
+                               config=ControlEnvConfig(randomization=EVALUATION_RANDOMIZATION),
+                               trajectories=np.arange(2))
+        try:
+            steps = int(library.duration_s(np.arange(2)).min() / CONTROL_DT_S)
+            forces = []
+            for _ in range(steps):
+                env.step(torch.from_numpy(env.expert_action(with_torque)).float())
+                forces.append(env.last_sensing.palm_force.copy())
+            grips[with_torque] = np.mean(forces[-100:], axis=0).mean(axis=1)  # the last 0.5 s of holding
+        finally:
+            env.close()
+    np.testing.assert_allclose(grips[True], library.target_force_n[:2], atol=1.0)
+    assert (grips[False] < 0.5 * library.target_force_n[:2]).all()
+
+
+def test_a_reset_puts_the_box_back_and_moves_the_table_within_one_centimetre(library):
+    """Objects return to their placement at every episode start (a lifted box must not carry over), and the paper's
+    table-height randomization moves tabletop and box together within +-1 cm."""
+    env = ForceTrackingEnv("box_pickup", library, Variant.FCT, num_envs=2, seed=0, n_workers=1)
+    try:
+        model = env.sim.model
+        table, box = model.body("table").id, model.body("pickup_box").id
+        box_adr = model.jnt_qposadr[model.body_jntadr[box]]
+        nominal = library.scenes[0]["table_height_m"]
+        heights = []
+        for _ in range(5):
+            env.sim.shards[0].fields["qpos"][0, box_adr: box_adr + 3] += 0.2  # as if the box had been carried off
+            env._reset(np.array([0]))
+            sim_model, data = env.sim.get_data(0)
+            height = sim_model.body_pos[table, 2]
+            heights.append(height)
+            assert abs(height - nominal) <= 0.01 + 1e-9
+            np.testing.assert_allclose(data.xpos[box, 2] - height, 0.07, atol=1e-6)  # resting on the top
+        assert np.ptp(heights) > 0.002
     finally:
         env.close()

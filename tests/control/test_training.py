@@ -14,3 +14,31 @@ def test_smoke_training_exports_a_policy_that_runs(library, tmp_path):
     policy = torch.jit.load(str(result.policy_jit))
     action = policy(torch.zeros(1, 630))  # MO actor: 646 minus the arm torque (14) and force command (2)
     assert action.shape == (1, 29)
+
+
+def _command_error(policy, library, variant) -> float:
+    """Mean squared gap between the policy's action and the TO command along a TO-driven rollout."""
+    from opt2vla.control.env import ForceTrackingEnv
+
+    env = ForceTrackingEnv("box_pickup", library, variant, num_envs=2, seed=7, n_workers=2)
+    try:
+        obs, gaps = env.get_observations(), []
+        for _ in range(200):
+            expert = torch.from_numpy(env.expert_action(with_torque=variant == Variant.FCT)).float()
+            with torch.inference_mode():
+                gaps.append(((policy(obs["policy"]) - expert) ** 2).mean().item())
+            obs, *_ = env.step(expert)
+        return float(np.mean(gaps))
+    finally:
+        env.close()
+
+
+def test_the_imitation_warm_start_brings_the_actor_to_the_to_command(library, tmp_path):
+    common = dict(num_envs=2, iterations=0, hidden_dims=(64, 64), num_mini_batches=4)
+    untrained = train_controller("box_pickup", Variant.FCT, library, PPOSettings(**common), tmp_path / "a")
+    warm = train_controller("box_pickup", Variant.FCT, library, PPOSettings(**common, imitation_rounds=2),
+                            tmp_path / "b")
+    assert untrained.imitation_mse is None and warm.imitation_mse < 0.05
+    before = _command_error(torch.jit.load(str(untrained.policy_jit)), library, Variant.FCT)
+    after = _command_error(torch.jit.load(str(warm.policy_jit)), library, Variant.FCT)
+    assert after < 0.2 * before

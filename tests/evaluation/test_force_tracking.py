@@ -1,7 +1,8 @@
 import numpy as np
+import pytest
 import torch
 
-from opt2vla.evaluation.force_tracking import evaluate_force_tracking
+from opt2vla.evaluation.force_tracking import evaluate_force_tracking, summarize
 from schemas.control import Variant
 
 
@@ -11,6 +12,21 @@ def test_force_tracking_scores_episodes_in_the_sustained_contact_window(library)
     test passes them explicitly)."""
     result = evaluate_force_tracking("box_pickup", Variant.FC, library, lambda obs: torch.zeros(len(obs), 29),
                                      targets=(8.0, 14.0))
-    assert result["episodes"] == 2 and result["episodes_with_contact_window"] == 2
-    np.testing.assert_allclose(list(result["per_target"].values()), [8.0, 14.0], atol=0.5)
-    assert abs(result["mae_n"] - 11.0) < 0.5 and result["fell_fraction"] == 0.0
+    episodes = sorted(result["records"], key=lambda e: e["target_force_n"])
+    assert [e["target_force_n"] for e in episodes] == [8.0, 14.0] and result["scored_episodes"] == 2
+    np.testing.assert_allclose([e["mae_n"] for e in episodes], [8.0, 14.0], atol=0.5)
+    np.testing.assert_allclose([e["measured_mean_n"] for e in episodes], [0.0, 0.0], atol=0.5)
+    assert abs(result["mae_n"] - 11.0) < 0.5 and result["fall_rate"] == 0.0
+
+
+def test_the_summary_pools_samples_over_episodes():
+    """Errors {1, 3} (2 samples) and {6} (1 sample): MAE 10/3, std of [1, 3, 6]; an unscored episode still counts
+    for the fall rate."""
+    episodes = [
+        {"mae_n": 2.0, "mean_sq_error_n2": 5.0, "samples": 2, "fell": False},
+        {"mae_n": 6.0, "mean_sq_error_n2": 36.0, "samples": 1, "fell": False},
+        {"mae_n": None, "mean_sq_error_n2": None, "samples": 0, "fell": True},
+    ]
+    summary = summarize(episodes)
+    assert summary["mae_n"] == pytest.approx(10 / 3) and summary["std_n"] == pytest.approx(np.std([1, 3, 6]))
+    assert summary["episodes"] == 3 and summary["scored_episodes"] == 2 and summary["fall_rate"] == pytest.approx(1 / 3)
