@@ -37,10 +37,19 @@ class CameraRenderer:
         self.camera = model.camera(camera).id
         self.renderer = fast_renderer(model, width, height)
         self.frame = np.empty((height, width, 3), dtype=np.uint8)
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._camera.fixedcamid = self.camera
+        self._option = mujoco.MjvOption()
 
-    def render(self, data: mujoco.MjData) -> np.ndarray:
-        """The current image (the returned buffer is overwritten by the next call)."""
-        self.renderer.update_scene(data, camera=self.camera)
+    def render(self, data: mujoco.MjData, model: mujoco.MjModel | None = None) -> np.ndarray:
+        """The current image (the returned buffer is overwritten by the next call). ``model``: a model of the same
+        structure whose fields differ (one simulation of a batch: its colours, table height); textures are shared."""
+        if model is None:
+            self.renderer.update_scene(data, camera=self.camera)
+        else:
+            mujoco.mjv_updateScene(model, data, self._option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL,
+                                   self.renderer.scene)
         return self.renderer.render(out=self.frame)
 
     def close(self) -> None:

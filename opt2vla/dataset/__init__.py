@@ -1,0 +1,1 @@
+"""Episode datasets: logs of rollouts written for Foxglove and for training."""

@@ -1,0 +1,282 @@
+"""One robot episode as an MCAP file that Foxglove opens natively.
+
+Control-rate signals go out as JSON with a JSON schema (plottable without generated code); images, frames and
+target spheres use the foxglove protobuf schemas, which Foxglove's Image and 3D panels understand. Log and publish
+times are ``t_s`` from a fixed 0 ns base, so the same episode always gives the same bytes.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import secrets
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from foxglove_schemas_protobuf.Color_pb2 import Color
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.Pose_pb2 import Pose
+from foxglove_schemas_protobuf.Quaternion_pb2 import Quaternion
+from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
+from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
+from google.protobuf.timestamp_pb2 import Timestamp
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+from mcap_protobuf.schema import build_file_descriptor_set
+
+EE_NAMES = ("left_palm", "right_palm", "left_foot", "right_foot")
+"""Order of the end-effector axis of ``ee_target`` / ``ee_pos``."""
+PALMS = ("left_palm", "right_palm")
+"""Order of the force axis of ``force_ref`` / ``palm_force``."""
+TARGETS_EVERY = 4
+"""``/targets`` goes out every 4th control step: 50 Hz at 200 Hz control is plenty for spheres."""
+TARGET_DIAMETER_M = 0.05
+
+# Proto3 leaves an unset ``w`` at 0, a zero quaternion rather than the identity, so it is always written.
+_IDENTITY = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+_TARGET_COLOR = Color(r=1.0, g=0.45, b=0.0, a=0.9)
+
+
+@dataclass(frozen=True, eq=False)  # eq=False: fields are arrays, so generated == / hash would be meaningless
+class ControlLog:
+    """One episode at controller rate (200 Hz), T steps; world frame, MuJoCo conventions (quaternions w, x, y, z)."""
+
+    t_s: np.ndarray  # (T,) seconds from episode start
+    joint_names: tuple[str, ...]  # J names (29 on the G1)
+    joint_pos: np.ndarray  # (T, J) rad
+    joint_vel: np.ndarray  # (T, J) rad/s
+    joint_torque: np.ndarray  # (T, J) N m
+    ee_target: np.ndarray  # (T, 4, 3) commanded end-effector targets, EE_NAMES order
+    ee_pos: np.ndarray  # (T, 4, 3) measured end-effector positions
+    force_ref: np.ndarray  # (T, 2) commanded palm normal forces N, PALMS order
+    palm_force: np.ndarray  # (T, 2) measured palm normal forces N
+    body_names: tuple[str, ...]  # B robot bodies
+    body_pos: np.ndarray  # (T, B, 3) world positions
+    body_quat: np.ndarray  # (T, B, 4) world orientations w, x, y, z
+
+
+def _timestamp_schema() -> dict[str, Any]:
+    return {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
+
+
+def _object_schema(**properties: dict[str, Any]) -> dict[str, Any]:
+    return {"type": "object", "properties": {"timestamp": _timestamp_schema(), **properties}}
+
+
+_NUMBER = {"type": "number"}
+_NUMBERS = {"type": "array", "items": _NUMBER}
+_XYZ = {"type": "object", "properties": {axis: _NUMBER for axis in "xyz"}}
+_MEASURED_REFERENCE = {"type": "object", "properties": {"measured": _NUMBER, "reference": _NUMBER}}
+
+_JSON_CHANNELS: dict[str, tuple[str, dict[str, Any]]] = {
+    "/joint_states": (
+        "opt2vla.JointStates",
+        _object_schema(
+            name={"type": "array", "items": {"type": "string"}}, position=_NUMBERS, velocity=_NUMBERS, effort=_NUMBERS
+        ),
+    ),
+    "/command": (
+        "opt2vla.Command",
+        _object_schema(
+            ee_target={"type": "object", "properties": {name: _XYZ for name in EE_NAMES}},
+            force_ref={"type": "object", "properties": {name: _NUMBER for name in PALMS}},
+        ),
+    ),
+    "/palm_force": ("opt2vla.PalmForce", _object_schema(**{name: _MEASURED_REFERENCE for name in PALMS})),
+}
+_PROTO_CHANNELS: dict[str, type] = {
+    "/camera/chest": CompressedImage,
+    "/tf": FrameTransforms,
+    "/targets": SceneUpdate,
+}
+
+
+def _validate(log: ControlLog, camera_jpegs: list[tuple[float, bytes]], metadata: dict[str, str]) -> None:
+    """Raise ValueError naming the first bad field, before any file exists (mcap's own errors are opaque)."""
+    t = np.asarray(log.t_s)
+    if t.ndim != 1:
+        raise ValueError(f"t_s: expected shape (T,), got {t.shape}")
+    if not (np.all(np.isfinite(t)) and np.all(t >= 0)):
+        raise ValueError("t_s: times must be finite and >= 0 (MCAP log times are unsigned)")
+    steps, joints, bodies = len(t), len(log.joint_names), len(log.body_names)
+    expected = {
+        "joint_pos": (steps, joints),
+        "joint_vel": (steps, joints),
+        "joint_torque": (steps, joints),
+        "ee_target": (steps, len(EE_NAMES), 3),
+        "ee_pos": (steps, len(EE_NAMES), 3),
+        "force_ref": (steps, len(PALMS)),
+        "palm_force": (steps, len(PALMS)),
+        "body_pos": (steps, bodies, 3),
+        "body_quat": (steps, bodies, 4),
+    }
+    for field, shape in expected.items():
+        actual = np.shape(getattr(log, field))
+        if actual != shape:
+            raise ValueError(f"{field}: expected shape {shape}, got {actual}")
+    for t_frame, _ in camera_jpegs:
+        if not (np.isfinite(t_frame) and t_frame >= 0):
+            raise ValueError(f"camera_jpegs: frame time {t_frame} must be finite and >= 0")
+    if not all(isinstance(item, str) for pair in metadata.items() for item in pair):
+        raise ValueError("metadata: keys and values must be str")
+
+
+def _compression() -> CompressionType:
+    """zstd if its module is installed, else lz4, else none (mcap's Writer.start raises for a missing codec)."""
+    for module, compression in (("zstandard", CompressionType.ZSTD), ("lz4", CompressionType.LZ4)):
+        if importlib.util.find_spec(module) is not None:
+            return compression
+    return CompressionType.NONE
+
+
+def _floats(array: np.ndarray) -> Any:
+    """Nested Python floats: one ``tolist`` per array is far cheaper than converting element by element."""
+    return np.asarray(array, dtype=float).tolist()
+
+
+def _to_ns(t_s: float) -> int:
+    return round(t_s * 1e9)
+
+
+def _json(ns: int, body: dict[str, Any]) -> bytes:
+    stamp = {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+    return json.dumps({"timestamp": stamp, **body}, separators=(",", ":")).encode()
+
+
+def _stamp(ns: int) -> Timestamp:
+    return Timestamp(seconds=ns // 1_000_000_000, nanos=ns % 1_000_000_000)
+
+
+def _messages(log: ControlLog, camera_jpegs: list[tuple[float, bytes]]) -> list[tuple[int, str, bytes]]:
+    """Every message as (log time ns, topic, payload); numpy goes to Python lists once per array."""
+    times = [_to_ns(t) for t in _floats(log.t_s)]
+    names = list(log.joint_names)
+    pos, vel, tau = _floats(log.joint_pos), _floats(log.joint_vel), _floats(log.joint_torque)
+    ee_target, ee_pos = _floats(log.ee_target), _floats(log.ee_pos)
+    force_ref, palm_force = _floats(log.force_ref), _floats(log.palm_force)
+    body_pos, body_quat = _floats(log.body_pos), _floats(log.body_quat)
+    ee_frames = [(f"target_{name}", f"measured_{name}") for name in EE_NAMES]
+
+    out: list[tuple[int, str, bytes]] = []
+    for k, ns in enumerate(times):
+        joints = {"name": names, "position": pos[k], "velocity": vel[k], "effort": tau[k]}
+        out.append((ns, "/joint_states", _json(ns, joints)))
+        targets = {name: dict(zip("xyz", p, strict=True)) for name, p in zip(EE_NAMES, ee_target[k], strict=True)}
+        command = {"ee_target": targets, "force_ref": dict(zip(PALMS, force_ref[k], strict=True))}
+        out.append((ns, "/command", _json(ns, command)))
+        forces = {
+            name: {"measured": m, "reference": r} for name, m, r in zip(PALMS, palm_force[k], force_ref[k], strict=True)
+        }
+        out.append((ns, "/palm_force", _json(ns, forces)))
+
+        stamp = _stamp(ns)
+        transforms = [
+            FrameTransform(
+                timestamp=stamp,
+                parent_frame_id="world",
+                child_frame_id=body,
+                translation=Vector3(x=p[0], y=p[1], z=p[2]),
+                rotation=Quaternion(x=q[1], y=q[2], z=q[3], w=q[0]),
+            )
+            for body, p, q in zip(log.body_names, body_pos[k], body_quat[k], strict=True)
+        ]
+        for (target_frame, measured_frame), target, measured in zip(ee_frames, ee_target[k], ee_pos[k], strict=True):
+            for child, p in ((target_frame, target), (measured_frame, measured)):
+                transforms.append(
+                    FrameTransform(
+                        timestamp=stamp,
+                        parent_frame_id="world",
+                        child_frame_id=child,
+                        translation=Vector3(x=p[0], y=p[1], z=p[2]),
+                        rotation=_IDENTITY,
+                    )
+                )
+        out.append((ns, "/tf", FrameTransforms(transforms=transforms).SerializeToString()))
+
+        if k % TARGETS_EVERY == 0:
+            spheres = [
+                SpherePrimitive(
+                    pose=Pose(position=Vector3(x=p[0], y=p[1], z=p[2]), orientation=_IDENTITY),
+                    size=Vector3(x=TARGET_DIAMETER_M, y=TARGET_DIAMETER_M, z=TARGET_DIAMETER_M),
+                    color=_TARGET_COLOR,
+                )
+                for p in ee_target[k]
+            ]
+            entity = SceneEntity(timestamp=stamp, frame_id="world", id="ee_targets", spheres=spheres)
+            out.append((ns, "/targets", SceneUpdate(entities=[entity]).SerializeToString()))
+
+    for t_frame, jpeg in camera_jpegs:
+        ns = _to_ns(float(t_frame))
+        image = CompressedImage(timestamp=_stamp(ns), frame_id="chest_camera", data=jpeg, format="jpeg")
+        out.append((ns, "/camera/chest", image.SerializeToString()))
+    # Stable sort: time order keeps chunk time ranges disjoint; ties keep the per-step topic order.
+    out.sort(key=lambda message: message[0])
+    return out
+
+
+def _register_channels(writer: Writer) -> dict[str, int]:
+    """All channels up front, so a topic with no messages (no camera) still shows in the summary."""
+    channels: dict[str, int] = {}
+    for topic, (schema_name, schema) in _JSON_CHANNELS.items():
+        schema_id = writer.register_schema(name=schema_name, encoding="jsonschema", data=json.dumps(schema).encode())
+        channels[topic] = writer.register_channel(topic=topic, message_encoding="json", schema_id=schema_id)
+    for topic, message_class in _PROTO_CHANNELS.items():
+        schema_id = writer.register_schema(
+            name=message_class.DESCRIPTOR.full_name,
+            encoding="protobuf",
+            data=build_file_descriptor_set(message_class).SerializeToString(),
+        )
+        channels[topic] = writer.register_channel(topic=topic, message_encoding="protobuf", schema_id=schema_id)
+    return channels
+
+
+def write_episode_mcap(
+    path: Path, log: ControlLog, camera_jpegs: list[tuple[float, bytes]], metadata: dict[str, str]
+) -> Path:
+    """Write ``log`` and the chest camera's (t_s, JPEG bytes) frames to ``path``; returns ``path``.
+
+    Writes a temporary file in the same folder and ``os.replace``-s it, so readers never see a half-written
+    episode and a failure leaves whatever was at ``path`` untouched.
+    """
+    _validate(log, camera_jpegs, metadata)
+    path = Path(path)
+    messages = _messages(log, camera_jpegs)
+    # Not tempfile.mkstemp: its 0600 mode would survive the rename; "xb" gets the usual umask-based mode.
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
+    try:
+        with open(tmp, "xb") as stream:
+            writer = Writer(stream, compression=_compression())
+            writer.start()
+            channels = _register_channels(writer)
+            sequences = dict.fromkeys(channels, 0)
+            for ns, topic, data in messages:
+                writer.add_message(
+                    channel_id=channels[topic], log_time=ns, publish_time=ns, data=data, sequence=sequences[topic]
+                )
+                sequences[topic] += 1
+            writer.add_metadata("episode", dict(metadata))
+            writer.finish()
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_topics(path: Path) -> dict[str, int]:
+    """Message count per topic (zero for registered but empty ones), from the summary's statistics."""
+    with open(path, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    if summary is None or summary.statistics is None:
+        raise ValueError(f"{path}: MCAP file has no summary statistics")
+    counts = summary.statistics.channel_message_counts
+    return {channel.topic: counts.get(channel_id, 0) for channel_id, channel in summary.channels.items()}

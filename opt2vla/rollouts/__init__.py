@@ -1,0 +1,1 @@
+"""Controller rollouts recorded for the dataset."""

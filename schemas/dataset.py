@@ -1,0 +1,105 @@
+"""The released dataset's contract: force bands and prompts (DESIGN §4), frame features, GR00T modality slices.
+
+One frame per VLA command period (50 Hz). ``observation.state`` is the proprioceptive state a policy may read;
+``action`` is the command the VLA is trained to issue: the four end-effector targets (base frame) and the two palm
+force references, exactly what the FCT controller consumes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+DATASET_FPS = 50
+CAMERA_KEY = "observation.images.chest"
+CAMERA_SHAPE = (240, 320, 3)
+ROBOT_TYPE = "unitree_g1"
+ANNOTATION_KEY = "annotation.human.task_description"
+
+FORCE_BANDS: dict[str, tuple[float, float]] = {"gentle": (0.0, 7.0), "firm": (7.0, 14.0), "strong": (14.0, 20.0)}
+"""Nominal training ranges in N, shared by all skills (upper bound inclusive for the last band)."""
+SCORING_BANDS: dict[str, tuple[float, float]] = {"gentle": (0.0, 9.0), "firm": (5.0, 16.0), "strong": (12.0, 22.0)}
+
+PROMPTS: dict[str, str] = {
+    "box_pickup": "Pick up the box {adverb}.",
+    "shelf_push": "Push the box into the shelf {adverb}.",
+    "wipe": "Wipe the table with {adjective} pressure.",
+}
+_ADVERBS = {"gentle": "gently", "firm": "firmly", "strong": "strongly"}
+
+
+def band_of(force_n: float) -> str:
+    """The nominal band of a target force: gentle [0, 7), firm [7, 14), strong [14, 20]."""
+    for band, (low, high) in FORCE_BANDS.items():
+        if low <= force_n < high or (band == "strong" and force_n == high):
+            return band
+    raise ValueError(f"target force {force_n} N is outside the bands (0 to 20 N)")
+
+
+def prompt(skill: str, force_n: float) -> str:
+    """The paper's prompt template with the descriptor of the force's band."""
+    if skill not in PROMPTS:
+        raise ValueError(f"unknown skill {skill!r} (allowed: {', '.join(PROMPTS)})")
+    band = band_of(force_n)
+    return PROMPTS[skill].format(adverb=_ADVERBS[band], adjective=band)
+
+
+EE_NAMES = ("left_palm", "right_palm", "left_foot", "right_foot")
+ACTION_PARTS: dict[str, list[str]] = {
+    "ee_target": [f"{e}.{a}" for e in EE_NAMES for a in "xyz"],
+    "force_ref": ["left_palm.force_ref", "right_palm.force_ref"],
+}
+
+
+def _slices(parts: dict[str, list[str]]) -> dict[str, dict[str, int]]:
+    out, start = {}, 0
+    for name, names in parts.items():
+        out[name] = {"start": start, "end": start + len(names)}
+        start += len(names)
+    return out
+
+
+@dataclass(frozen=True)
+class FrameLayout:
+    """Names and slices of the state and action vectors for a robot's joints (schemas know no robot model)."""
+
+    joint_names: tuple[str, ...]
+    arm_joint_names: tuple[str, ...]
+
+    @property
+    def state_parts(self) -> dict[str, list[str]]:
+        return {
+            "joint_pos": [f"{j}.pos" for j in self.joint_names],
+            "joint_vel": [f"{j}.vel" for j in self.joint_names],
+            "base_ang_vel": ["base.wx", "base.wy", "base.wz"],
+            "projected_gravity": ["gravity.x", "gravity.y", "gravity.z"],
+            "arm_torque": [f"{j}.torque" for j in self.arm_joint_names],
+        }
+
+    @property
+    def state_names(self) -> list[str]:
+        return [n for names in self.state_parts.values() for n in names]
+
+    def features(self) -> dict:
+        """LeRobot feature specs of a frame (LeRobot adds index, timestamp and task columns itself)."""
+
+        def vector(names: list[str]) -> dict:
+            return {"dtype": "float32", "shape": (len(names),), "names": list(names)}
+
+        return {
+            CAMERA_KEY: {"dtype": "video", "shape": CAMERA_SHAPE, "names": ["height", "width", "channels"]},
+            "observation.state": vector(self.state_names),
+            "action": vector([n for names in ACTION_PARTS.values() for n in names]),
+            "observation.ee_pos": vector([f"{e}.{a}" for e in EE_NAMES for a in "xyz"]),
+            "observation.palm_force": vector(["left_palm.force", "right_palm.force"]),
+            "observation.palm_contact": vector(["left_palm.contact", "right_palm.contact"]),
+            "target_force_n": vector(["target_force_n"]),
+        }
+
+    def modality(self) -> dict:
+        """GR00T's ``meta/modality.json``: state and action sub-key slices, the video key, the annotation."""
+        return {
+            "state": _slices(self.state_parts),
+            "action": _slices(ACTION_PARTS),
+            "video": {"chest": {"original_key": CAMERA_KEY}},
+            "annotation": {"human.task_description": {"original_key": "task_index"}},
+        }
