@@ -47,19 +47,20 @@ def to_generation(params: ToGenerationParams = DEFAULT_TO_PARAMS) -> dict[str, A
             continue
         groups = groups_of(config)
         pending[skill] = (config, solve_trajectory_group.map(groups, unmapped(config.solver)))
-    _wait_with_progress([f for _, futures in pending.values() for f in futures])
+    wait_with_progress([f for _, futures in pending.values() for f in futures], key="to-generation-progress",
+                        what="trajectory groups solved")
     for skill, (config, futures) in pending.items():
         refs[skill] = publish_reference_library(config, [f.result() for f in futures], params.store, preset.seed)
         print(f"{skill}: published reference library {refs[skill].digest[:12]} {refs[skill].summary}")
     return refs
 
 
-def _wait_with_progress(futures: list) -> None:
-    """A progress bar in the UI (and a log line per group) while the trajectory groups solve."""
+def wait_with_progress(futures: list, key: str, what: str) -> None:
+    """A progress bar in the UI (and a log line per finished task) while mapped tasks run."""
     if not futures:
         return
-    progress = create_progress_artifact(0.0, key="to-generation-progress", description="trajectory groups solved")
+    progress = create_progress_artifact(0.0, key=key, description=what)
     for done, future in enumerate(as_completed(futures), start=1):
         future.wait()
         update_progress_artifact(progress, 100.0 * done / len(futures))
-        print(f"solved {done}/{len(futures)} trajectory groups")
+        print(f"{done}/{len(futures)} {what}")

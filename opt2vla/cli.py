@@ -27,12 +27,14 @@ scene_app = typer.Typer(help="Build and look at the skill scenes.", no_args_is_h
 stage_app = typer.Typer(help="Run one factory stage alone (cached like every stage).", no_args_is_help=True)
 artifacts_app = typer.Typer(help="Stored artifacts: list, show, verify.", no_args_is_help=True)
 robot_app = typer.Typer(help="The G1 model: MuJoCo and Pinocchio.", no_args_is_help=True)
+dataset_app = typer.Typer(help="Released datasets: list, info, pull, verify, diff.", no_args_is_help=True)
 eval_app = typer.Typer(help="Evaluate trained controllers with the paper's protocol.", no_args_is_help=True)
 bench_app = typer.Typer(help="Benchmarks; each prints one JSON object as its last line.", no_args_is_help=True)
 app.add_typer(scene_app, name="scene")
 app.add_typer(stage_app, name="stage")
 app.add_typer(artifacts_app, name="artifacts")
 app.add_typer(robot_app, name="robot")
+app.add_typer(dataset_app, name="dataset")
 app.add_typer(eval_app, name="eval")
 app.add_typer(bench_app, name="bench")
 console = Console(stderr=True, soft_wrap=True)
@@ -189,7 +191,8 @@ def factory(
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
 ) -> None:
-    """Run the factory on a preset: every stage that exists, each cached by its artifact digest."""
+    """Run the factory on a preset: TO -> FCT controllers -> rollouts -> a dataset release, each stage cached by
+    its artifact digest (an unchanged rerun reuses everything and publishes nothing new)."""
     from schemas.presets import get_preset
 
     get_preset(preset)
@@ -200,11 +203,14 @@ def factory(
 
         return factory(FactoryParams(preset=preset, store=url))
 
-    result = _run_flow(call)
-    for stage, refs in result.items():
-        for name, ref in refs.items():
-            console.print(f"{stage} {name}: {ref.digest[:12]} {ref.summary}")
-    console.print(f"artifacts in {url}: `opt2vla artifacts list --store {store}`")
+    _print_release(_run_flow(call), store)
+
+
+def _print_release(record: dict, store: str) -> None:
+    spec = f"{record['name']}@{record['version']}"
+    console.print(f"release {spec} ({record['digest'][:12]}): {record['summary']}")
+    console.print(f"download: opt2vla dataset pull {spec} --store {store} --to DIR\n"
+                  f"load:     LeRobotDataset('opt2vla/{record['name']}', root='DIR/lerobot')")
 
 
 SkillsOption = Annotated[list[str] | None, typer.Option("--skill", help="skill(s); default: all three")]
@@ -279,6 +285,184 @@ def stage_fct(
         return fct_training(FctTrainingParams(preset=preset, skills=skills, variants=variants, store=url))
 
     _print_refs(_run_flow(call))
+
+
+@stage_app.command("rollouts")
+def stage_rollouts(
+    skill: SkillsOption = None,
+    preset: PresetOption = "local",
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """Record the preset's rollout shards with the FCT controllers (trained first if missing)."""
+    skills, url = _checked_stage_inputs(skill, preset, store, s3_endpoint_url)
+
+    def call():
+        from flows.rollouts import RolloutParams, rollouts
+
+        return rollouts(RolloutParams(preset=preset, skills=skills, store=url))
+
+    for name, refs in _run_flow(call).items():
+        _print_refs({f"{name}/{i}": ref for i, ref in enumerate(refs)})
+
+
+@stage_app.command("release")
+def stage_release(
+    preset: PresetOption = "local",
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+    version: Annotated[str | None, typer.Option(help="version to publish; default: the next vN")] = None,
+) -> None:
+    """Publish the preset's rollouts as a versioned dataset release (rollouts recorded first if missing)."""
+    skills, url = _checked_stage_inputs(None, preset, store, s3_endpoint_url)
+
+    def call():
+        from flows.release import ReleaseParams, release
+
+        return release(ReleaseParams(preset=preset, skills=skills, store=url, version=version))
+
+    _print_release(_run_flow(call), store)
+
+
+ReleaseArgument = Annotated[str, typer.Argument(help="NAME (the latest version) or NAME@VERSION")]
+
+
+@dataset_app.command("list")
+def dataset_list(store: StoreOption = DEFAULT_STORE, s3_endpoint_url: EndpointOption = None) -> None:
+    """Every published release in the store, oldest first."""
+    from storage.releases import list_releases
+
+    table = Table(title=f"releases in {store}")
+    for column in ("release", "latest", "episodes", "frames", "size", "created", "digest"):
+        table.add_column(column)
+    for r in list_releases(_open_checked_store(store, s3_endpoint_url)):
+        summary = r["summary"]
+        table.add_row(f"{r['name']}@{r['version']}", "yes" if r["latest"] else "", str(summary.get("episodes")),
+                      str(summary.get("frames")), f"{summary.get('bytes', 0) / 1e6:.1f} MB", r["created"][:19],
+                      r["digest"][:12])
+    Console().print(table)
+
+
+def _release_json(store, spec: str) -> tuple[dict, dict]:
+    from storage.releases import release_manifest, resolve_release
+
+    record = resolve_release(store, spec)
+    return record, release_manifest(store, record)
+
+
+@dataset_app.command("info")
+def dataset_info(release: ReleaseArgument, store: StoreOption = DEFAULT_STORE,
+                 s3_endpoint_url: EndpointOption = None,
+                 as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
+    """A release's summary, counts per skill and band, formats and sizes, and provenance."""
+    from storage.releases import FORMATS, RELEASE_STAGE
+
+    st = _open_checked_store(store, s3_endpoint_url)
+    record, manifest = _release_json(st, release)
+    sizes = {fmt: sum(e["size"] for n, e in manifest["files"].items() if n.startswith(p))
+             for fmt, (p,) in FORMATS.items()}
+    episodes = _release_episodes(st, record)
+    counts: dict[str, dict[str, int]] = {}
+    for e in episodes:
+        counts.setdefault(e["skill"], {}).setdefault(e["band"], 0)
+        counts[e["skill"]][e["band"]] += 1
+    info = {"release": f"{record['name']}@{record['version']}", "digest": record["digest"],
+            "created": record["created"], "summary": record["summary"], "counts": counts,
+            "format_bytes": sizes, "files": len(manifest["files"]), "upstream": manifest["upstream"],
+            "stage": RELEASE_STAGE}
+    _print_result(info, as_json, f"release {info['release']}")
+
+
+def _release_episodes(store, record: dict) -> list[dict]:
+    from storage.artifacts import artifact_prefix
+    from storage.releases import RELEASE_STAGE
+
+    raw = store.get_bytes(f"{artifact_prefix(RELEASE_STAGE, record['digest'])}/meta/episodes.jsonl")
+    return [json.loads(line) for line in raw.decode().splitlines() if line]
+
+
+class PullFormat(StrEnum):
+    lerobot = "lerobot"
+    gr00t = "gr00t"
+    mcap = "mcap"
+    all = "all"
+
+
+@dataset_app.command("pull")
+def dataset_pull(
+    release: ReleaseArgument,
+    to: Annotated[Path, typer.Option("--to", help="destination folder (new, empty, or this release's)")],
+    format: Annotated[list[PullFormat] | None, typer.Option("--format", help="lerobot, gr00t, mcap or all")] = None,
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """Download a release (every file checked against its sha256; an interrupted pull resumes)."""
+    from rich.progress import BarColumn, DownloadColumn, Progress, TextColumn
+
+    from storage.releases import FORMATS, pull_release, release_manifest, resolve_release, selected_files
+
+    chosen = [f.value for f in format or [PullFormat.all]]
+    formats = list(FORMATS) if "all" in chosen else chosen
+    st = _open_checked_store(store, s3_endpoint_url)
+    record = resolve_release(st, release)
+    total = sum(e["size"] for e in selected_files(release_manifest(st, record), formats).values())
+    try:
+        to.mkdir(parents=True, exist_ok=True)
+        probe = to / ".opt2vla-write-probe"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(f"cannot write to {to}: {exc.strerror}") from None
+    with Progress(TextColumn("{task.description}"), BarColumn(), DownloadColumn(), console=console) as progress:
+        bar = progress.add_task(f"{record['name']}@{record['version']}", total=total)
+        counts = pull_release(st, record, to, formats, on_file=lambda name, size: progress.advance(bar, size))
+    console.print(f"{record['name']}@{record['version']} in {to}: {counts['downloaded']} files downloaded, "
+                  f"{counts['kept']} already there; load with LeRobotDataset('opt2vla/{record['name']}', "
+                  f"root='{to / 'lerobot'}')")
+
+
+@dataset_app.command("verify")
+def dataset_verify(folder: Annotated[Path, typer.Argument(help="a pulled release folder")]) -> None:
+    """Check every file of a pulled release against its manifest; exit 1 naming each problem."""
+    from storage.releases import verify_release_dir
+
+    problems = verify_release_dir(folder)
+    for problem in problems:
+        console.print(f"[red]{problem}[/red]")
+    if problems:
+        raise typer.Exit(1)
+    console.print(f"{folder}: every file matches the manifest")
+
+
+@dataset_app.command("diff")
+def dataset_diff(
+    a: Annotated[str, typer.Argument(help="NAME@VERSION")],
+    b: Annotated[str, typer.Argument(help="NAME@VERSION")],
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
+) -> None:
+    """What changed between two releases: counts per skill and band, config and upstream digests, frame schema."""
+    from storage.artifacts import artifact_prefix
+    from storage.releases import RELEASE_STAGE
+
+    st = _open_checked_store(store, s3_endpoint_url)
+    sides = {}
+    for spec in (a, b):
+        record, manifest = _release_json(st, spec)
+        info = json.loads(st.get_bytes(f"{artifact_prefix(RELEASE_STAGE, record['digest'])}/lerobot/meta/info.json"))
+        counts: dict[str, int] = {}
+        for e in _release_episodes(st, record):
+            counts[f"{e['skill']}/{e['band']}"] = counts.get(f"{e['skill']}/{e['band']}", 0) + 1
+        sides[spec] = {"counts": counts, "config": manifest["config"], "upstream": manifest["upstream"],
+                       "features": info["features"]}
+
+    def changed(key: str) -> dict:
+        x, y = sides[a][key], sides[b][key]
+        return {k: [x.get(k), y.get(k)] for k in sorted(set(x) | set(y)) if x.get(k) != y.get(k)}
+
+    _print_result({key: changed(key) for key in ("counts", "config", "upstream", "features")}, as_json,
+                  f"{a} vs {b} (changed entries: [{a}, {b}])")
 
 
 @eval_app.command("forces")

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from pydantic import BaseModel, ConfigDict, Field
+
 DATASET_FPS = 50
 CAMERA_KEY = "observation.images.chest"
 CAMERA_SHAPE = (240, 320, 3)
@@ -103,3 +105,20 @@ class FrameLayout:
             "video": {"chest": {"original_key": CAMERA_KEY}},
             "annotation": {"human.task_description": {"original_key": "task_index"}},
         }
+
+
+class RolloutConfig(BaseModel):
+    """Rollout shards of one skill: how many episodes, how they are cut into shards, and the seed of the plan."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    episodes: int = Field(12, ge=1, description="episodes per skill, balanced over the force bands")
+    episodes_per_shard: int = Field(4, ge=1, description="episodes per shard (one Prefect task and artifact each)")
+    simulations_per_batch: int = Field(4, ge=1, description="episodes of a shard simulated at once")
+    seed: int = Field(0, description="seed of the episode plan (trajectories, appearances) and the reset noise")
+
+
+class ReleaseConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = Field("g1-force-manipulation", pattern=r"^[a-z0-9][a-z0-9_.-]{0,63}$", description="dataset name")

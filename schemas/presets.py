@@ -5,6 +5,7 @@ from __future__ import annotations
 from pydantic import BaseModel, ConfigDict, Field
 
 from schemas.control import PPOSettings
+from schemas.dataset import ReleaseConfig, RolloutConfig
 from schemas.errors import ConfigError
 from schemas.to_generation import BoxPickupGrid, ShelfPushGrid, ToGenerationConfig, WipeGrid
 
@@ -20,6 +21,8 @@ class Preset(BaseModel):
     seed: int = Field(0, description="seed recorded in every manifest")
     to_generation: dict[str, ToGenerationConfig]
     fct_training: PPOSettings = PPOSettings()
+    rollouts: RolloutConfig = RolloutConfig()
+    release: ReleaseConfig = ReleaseConfig()
 
 
 def _to(wipe: WipeGrid, shelf: ShelfPushGrid, pickup: BoxPickupGrid) -> dict[str, ToGenerationConfig]:
@@ -45,27 +48,35 @@ PRESETS: dict[str, Preset] = {
         BoxPickupGrid(forces_n=(5.0, 15.0), masses_kg=(1.0,)),
     ), fct_training=PPOSettings(num_envs=4, iterations=2, num_steps_per_env=8, hidden_dims=(32, 32),
                                 num_learning_epochs=1, num_mini_batches=1, imitation_rounds=1, imitation_epochs=2,
-                                init_noise_std=_FINE_TUNE_STD)),
+                                init_noise_std=_FINE_TUNE_STD),
+        rollouts=RolloutConfig(episodes=2, episodes_per_shard=2, simulations_per_batch=2),
+        release=ReleaseConfig(name="g1-force-smoke")),
     "local": Preset(name="local", to_generation=_to(
         WipeGrid(forces_n=_LOCAL_FORCES, table_heights_m=(0.66, 0.67, 0.68)),
         ShelfPushGrid(forces_n=_LOCAL_FORCES, box_offsets_m=((0.0, 0.0), (0.03, 0.0), (0.0, 0.03), (-0.02, -0.02))),
         BoxPickupGrid(forces_n=(3.0, *_LOCAL_FORCES[1:]), box_offsets_m=((0.0, 0.0), (0.02, 0.02))),
     ), fct_training=PPOSettings(num_envs=64, iterations=10, imitation_rounds=2, critic_warmup_iterations=5,
-                                init_noise_std=_FINE_TUNE_STD, learning_rate=_FINE_TUNE_LR)),
+                                init_noise_std=_FINE_TUNE_STD, learning_rate=_FINE_TUNE_LR),
+        rollouts=RolloutConfig(episodes=12, episodes_per_shard=6, simulations_per_batch=6),
+        release=ReleaseConfig(name="g1-force-local")),
     "bench": Preset(name="bench", to_generation=_to(
         WipeGrid(forces_n=_BENCH_FORCES, table_heights_m=(0.66, 0.67, 0.68), stroke_angles_deg=(-20.0, 0.0, 20.0)),
         ShelfPushGrid(forces_n=_BENCH_FORCES, box_offsets_m=_SHELF_POSITIONS),
         BoxPickupGrid(forces_n=(3.0, *_BENCH_FORCES[4:]),
                       box_offsets_m=((0.0, 0.0), (0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02))),
     ), fct_training=PPOSettings(num_envs=128, iterations=50, imitation_rounds=4, critic_warmup_iterations=10,
-                                init_noise_std=_FINE_TUNE_STD, learning_rate=_FINE_TUNE_LR)),
+                                init_noise_std=_FINE_TUNE_STD, learning_rate=_FINE_TUNE_LR),
+        rollouts=RolloutConfig(episodes=60, episodes_per_shard=10, simulations_per_batch=10),
+        release=ReleaseConfig(name="g1-force-bench")),
     "paper": Preset(name="paper", to_generation=_to(
         WipeGrid(forces_n=_PAPER_FORCES, table_heights_m=(0.66, 0.665, 0.67, 0.675, 0.68),
                  stroke_angles_deg=(-25.0, -12.5, 0.0, 12.5, 25.0)),
         ShelfPushGrid(forces_n=_PAPER_FORCES, box_offsets_m=_SHELF_POSITIONS),
         BoxPickupGrid(forces_n=_PAPER_FORCES, box_offsets_m=tuple((dx, dy) for dx in (-0.02, 0.0, 0.02)
                                                                    for dy in (-0.02, 0.0, 0.02))),
-    ), fct_training=PPOSettings(num_envs=4096, iterations=5000)),
+    ), fct_training=PPOSettings(num_envs=4096, iterations=5000),
+        rollouts=RolloutConfig(episodes=3000, episodes_per_shard=50, simulations_per_batch=25),
+        release=ReleaseConfig(name="g1-force")),
 }
 
 

@@ -1,0 +1,38 @@
+"""Flow ``release``: the preset's rollout shards (recorded first where missing) published as a versioned dataset."""
+
+from __future__ import annotations
+
+from prefect import flow
+from pydantic import BaseModel, Field
+
+from flows.rollouts import RolloutParams, rollouts
+from schemas.control import Variant
+from schemas.presets import get_preset
+from schemas.skills import SKILLS
+from tasks.fct_training import existing_controller
+from tasks.release import build_release
+from tasks.to_generation import existing_library
+
+
+class ReleaseParams(BaseModel):
+    preset: str = Field("local", description="smoke, local, bench or paper")
+    skills: list[str] = Field(list(SKILLS), description="skills in the release")
+    store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
+    version: str | None = Field(None, description="version to publish (default: the next vN; refused if it exists)")
+
+
+DEFAULT_RELEASE_PARAMS = ReleaseParams()
+
+
+@flow(name="release", log_prints=True)
+def release(params: ReleaseParams = DEFAULT_RELEASE_PARAMS) -> dict:
+    """Aggregate the shards into LeRobot v3.0, export GR00T v2.1, collect MCAP logs, write the card, publish."""
+    preset = get_preset(params.preset)
+    shards = rollouts(RolloutParams(preset=params.preset, skills=params.skills, store=params.store))
+    libraries = {s: existing_library(preset.to_generation[s], params.store) for s in params.skills}
+    controllers = {s: existing_controller(s, Variant.FCT, preset.fct_training, libraries[s], params.store)
+                   for s in params.skills}
+    record = build_release(preset.release, params.preset, preset.seed, shards, libraries, controllers,
+                           params.store, params.version)
+    print(f"released {record['name']}@{record['version']}: {record['summary']}")
+    return record

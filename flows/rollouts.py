@@ -1,0 +1,73 @@
+"""Flow ``rollouts``: each skill's episode plan recorded by its FCT controller, one Prefect task per shard, mapped on
+two worker processes; shards whose artifact exists are not recorded again."""
+
+from __future__ import annotations
+
+import io
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import pyarrow.parquet as pq
+from prefect import flow
+from prefect.task_runners import ProcessPoolTaskRunner
+from pydantic import BaseModel, Field
+
+from flows.fct_training import FctTrainingParams, fct_training
+from flows.to_generation import wait_with_progress
+from opt2vla.control.references import ReferenceLibrary
+from opt2vla.rollouts.plan import plan_episodes, shards_of
+from schemas.artifacts import ArtifactRef
+from schemas.control import Variant
+from schemas.presets import get_preset
+from schemas.skills import SKILLS
+from storage import open_store
+from tasks.fct_training import existing_controller
+from tasks.rollouts import existing_shard, record_rollout_shard
+from tasks.to_generation import existing_library
+
+
+class RolloutParams(BaseModel):
+    preset: str = Field("local", description="smoke, local, bench or paper")
+    skills: list[str] = Field(list(SKILLS), description="skills to record")
+    store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
+
+
+DEFAULT_ROLLOUT_PARAMS = RolloutParams()
+
+
+def _library(ref: ArtifactRef) -> ReferenceLibrary:
+    return ReferenceLibrary(pq.read_table(io.BytesIO(open_store(ref.store_url).get_bytes(
+        f"{ref.key_prefix}library.parquet"))))
+
+
+@flow(name="rollouts", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
+def rollouts(params: RolloutParams = DEFAULT_ROLLOUT_PARAMS) -> dict[str, list[ArtifactRef]]:
+    """Record every shard of each skill (training the FCT controller first if it is missing)."""
+    preset = get_preset(params.preset)
+    libraries = {s: existing_library(preset.to_generation[s], params.store) for s in params.skills}
+    controllers = {s: existing_controller(s, Variant.FCT, preset.fct_training, ref, params.store) if ref else None
+                   for s, ref in libraries.items()}
+    missing = [s for s, ref in controllers.items() if ref is None]
+    if missing:
+        trained = fct_training(FctTrainingParams(preset=params.preset, skills=missing, variants=[Variant.FCT],
+                                                 store=params.store))
+        libraries |= {s: existing_library(preset.to_generation[s], params.store) for s in missing}
+        controllers |= {s: trained[f"{s}/FCT"] for s in missing}
+    config = preset.rollouts
+    refs: dict[str, list] = {}
+    pending = []
+    for skill in params.skills:
+        plan = shards_of(plan_episodes(_library(libraries[skill]), config.episodes, config.seed),
+                         config.episodes_per_shard)
+        refs[skill] = []
+        for shard, specs in enumerate(plan):
+            ref = existing_shard(skill, shard, specs, config, libraries[skill], controllers[skill], params.store)
+            if ref is None:
+                ref = record_rollout_shard.submit(skill, shard, specs, config, libraries[skill], controllers[skill],
+                                                  params.store)
+                pending.append(ref)
+            refs[skill].append(ref)
+    print(f"rollouts: {sum(map(len, refs.values())) - len(pending)} shards cached, {len(pending)} to record")
+    wait_with_progress(pending, key="rollouts-progress", what="rollout shards recorded")
+    return {skill: [r if isinstance(r, ArtifactRef) else r.result() for r in shards] for skill, shards in refs.items()}

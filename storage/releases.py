@@ -1,0 +1,173 @@
+"""Dataset releases (DESIGN §2): a release is a content-addressed ``release`` artifact plus a version record.
+
+``releases/<name>/versions/<version>.json`` names the artifact digest of an immutable version; publishing an existing
+version is refused; ``releases/<name>/latest.json`` points at the newest. Pulling copies the artifact's files of the
+chosen formats into a folder, each verified against the manifest before it appears there; files already present and
+intact are kept, so an interrupted pull resumes. The folder keeps the manifest and a marker naming the release.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Callable
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from storage.artifacts import MANIFEST, _entry, artifact_prefix, find_artifact
+from storage.atomic import atomic_path, read_chunks, write_chunks
+from storage.errors import ArtifactCorruptError, ArtifactNotFoundError, StorageError
+from storage.store import ObjectStore
+
+RELEASES = "releases"
+RELEASE_STAGE = "release"
+MARKER = ".opt2vla-release.json"
+FORMATS: dict[str, tuple[str, ...]] = {"lerobot": ("lerobot/",), "gr00t": ("gr00t/",), "mcap": ("mcap/",)}
+"""Top-level folders of each pull format; every pull also takes the card, metadata and provenance files."""
+SHARED_PREFIXES = ("README.md", "card/", "meta/", "provenance/")
+_NAME = re.compile(r"^[a-z0-9][a-z0-9_.-]{0,63}$")
+
+
+class ReleaseError(StorageError):
+    """A release that does not exist, already exists, or a pull that would clobber other data."""
+
+
+def _check_name(kind: str, value: str) -> str:
+    if not _NAME.match(value):
+        raise ReleaseError(f"invalid {kind} {value!r}: lowercase letters, digits, '.', '_' or '-', at most 64")
+    return value
+
+
+def _version_key(name: str, version: str) -> str:
+    return f"{RELEASES}/{_check_name('dataset name', name)}/versions/{_check_name('version', version)}.json"
+
+
+def _latest_key(name: str) -> str:
+    return f"{RELEASES}/{_check_name('dataset name', name)}/latest.json"
+
+
+def publish_release(store: ObjectStore, name: str, version: str, digest: str, summary: dict[str, Any]) -> dict:
+    """Record ``name@version`` -> the release artifact ``digest`` and move ``latest`` to it."""
+    key = _version_key(name, version)
+    if store.exists(key):
+        existing = json.loads(store.get_bytes(key))
+        raise ReleaseError(f"release {name}@{version} already exists in {store.url} (artifact "
+                           f"{existing['digest'][:12]}); releases are immutable: publish a new version")
+    if find_artifact(store, RELEASE_STAGE, digest) is None:
+        raise ArtifactNotFoundError(f"release artifact {digest} is not in {store.url}")
+    record = {"name": name, "version": version, "digest": digest, "created": datetime.now(UTC).isoformat(),
+              "summary": summary}
+    store.put_bytes(key, json.dumps(record, indent=1).encode())
+    store.put_bytes(_latest_key(name), json.dumps({"version": version}).encode())
+    return record
+
+
+def list_releases(store: ObjectStore, name: str | None = None) -> list[dict]:
+    """Every version record (of one dataset, or all), oldest first, with ``latest`` marked."""
+    records = []
+    for key in store.list(f"{RELEASES}/{_check_name('dataset name', name)}" if name else RELEASES):
+        parts = key.split("/")
+        if len(parts) == 4 and parts[2] == "versions" and parts[3].endswith(".json"):
+            records.append(json.loads(store.get_bytes(key)))
+    latest = {r["name"]: latest_version(store, r["name"]) for r in records}
+    for r in records:
+        r["latest"] = latest[r["name"]] == r["version"]
+    return sorted(records, key=lambda r: (r["name"], r["created"]))
+
+
+def latest_version(store: ObjectStore, name: str) -> str | None:
+    key = _latest_key(name)
+    return json.loads(store.get_bytes(key))["version"] if store.exists(key) else None
+
+
+def resolve_release(store: ObjectStore, spec: str) -> dict:
+    """The version record of ``NAME`` (latest) or ``NAME@VERSION``."""
+    name, _, version = spec.partition("@")
+    version = version or latest_version(store, name) or ""
+    if not version or not store.exists(_version_key(name, version)):
+        known = [r["version"] for r in list_releases(store, name)] if _NAME.match(name) else []
+        raise ReleaseError(f"no release {spec!r} in {store.url}" + (
+            f" (versions: {', '.join(known)})" if known else " (no versions of that dataset)"))
+    return json.loads(store.get_bytes(_version_key(name, version)))
+
+
+def release_manifest(store: ObjectStore, record: dict) -> dict:
+    manifest = find_artifact(store, RELEASE_STAGE, record["digest"])
+    if manifest is None:
+        raise ArtifactNotFoundError(f"release {record['name']}@{record['version']}: artifact {record['digest']} is "
+                                    f"missing from {store.url}")
+    return manifest
+
+
+def selected_files(manifest: dict, formats: list[str]) -> dict[str, dict]:
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown:
+        raise ReleaseError(f"unknown format {unknown[0]!r} (allowed: {', '.join(FORMATS)}, all)")
+    prefixes = SHARED_PREFIXES + tuple(p for f in formats for p in FORMATS[f])
+    return {name: entry for name, entry in manifest["files"].items() if name.startswith(prefixes)}
+
+
+def pull_release(store: ObjectStore, record: dict, dest: Path, formats: list[str],
+                 on_file: Callable[[str, int], None] | None = None) -> dict[str, int]:
+    """Download the release's files of ``formats`` into ``dest``; ``on_file(name, size)`` after each file. Returns
+    counts of downloaded and kept (already intact) files."""
+    manifest = release_manifest(store, record)
+    files = selected_files(manifest, formats)
+    marker = {"name": record["name"], "version": record["version"], "digest": record["digest"]}
+    _check_destination(dest, marker)
+    dest.mkdir(parents=True, exist_ok=True)
+    write_chunks(dest / MARKER, [json.dumps(marker | {"formats": sorted(formats)}).encode()])
+    prefix = artifact_prefix(RELEASE_STAGE, record["digest"])
+    counts = {"downloaded": 0, "kept": 0}
+    for name, entry in sorted(files.items()):
+        path = dest.joinpath(*name.split("/"))
+        if path.is_file() and path.stat().st_size == entry["size"] and _entry(read_chunks(path)) == _sized(entry):
+            counts["kept"] += 1
+        else:
+            _download(store, prefix, name, entry, path, record)
+            counts["downloaded"] += 1
+        if on_file:
+            on_file(name, entry["size"])
+    write_chunks(dest / MANIFEST, [json.dumps(manifest | {"files": files}, indent=1, sort_keys=True).encode()])
+    return counts
+
+
+def _download(store: ObjectStore, prefix: str, name: str, entry: dict, path: Path, record: dict) -> None:
+    """One file, verified before it is renamed into place."""
+    with atomic_path(path) as tmp:
+        store.get_file(f"{prefix}/{name}", tmp)
+        if _entry(read_chunks(tmp)) != _sized(entry):
+            raise ArtifactCorruptError(f"file '{name}' of release {record['name']}@{record['version']} in "
+                                       f"{store.url} does not match its manifest")
+
+
+def _sized(entry: dict) -> dict:
+    return {"size": entry["size"], "sha256": entry["sha256"]}
+
+
+def _check_destination(dest: Path, marker: dict) -> None:
+    if not dest.exists() or not any(dest.iterdir()):
+        return
+    if not (dest / MARKER).is_file():
+        raise ReleaseError(f"{dest} is not empty and holds no release: pull into an empty or new folder")
+    held = json.loads((dest / MARKER).read_text())
+    if held.get("digest") != marker["digest"]:
+        raise ReleaseError(f"{dest} holds {held.get('name')}@{held.get('version')}, not {marker['name']}@"
+                           f"{marker['version']}: refusing to overwrite a different dataset")
+
+
+def verify_release_dir(dest: Path) -> list[str]:
+    """Problems with a pulled release folder, one line each (missing, size or sha256 mismatch); [] = intact."""
+    if not (dest / MANIFEST).is_file() or not (dest / MARKER).is_file():
+        return [f"{dest} is not a pulled release (no {MANIFEST} or {MARKER})"]
+    problems = []
+    for name, entry in sorted(json.loads((dest / MANIFEST).read_text())["files"].items()):
+        path = dest.joinpath(*name.split("/"))
+        if not path.is_file():
+            problems.append(f"missing file '{name}'")
+        elif path.stat().st_size != entry["size"]:
+            problems.append(f"size mismatch for '{name}': manifest {entry['size']} bytes, found {path.stat().st_size}")
+        elif _entry(read_chunks(path))["sha256"] != entry["sha256"]:
+            problems.append(f"sha256 mismatch for '{name}' (corrupted or modified)")
+    return problems

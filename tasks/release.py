@@ -1,0 +1,111 @@
+"""Prefect task of the release stage: rollout shards -> one immutable, versioned dataset release.
+
+The release artifact's digest covers its name and every upstream shard, library and controller digest, so an
+unchanged rebuild finds the release it already published instead of minting a new version."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from pathlib import Path
+
+from prefect import task
+from prefect.artifacts import create_markdown_artifact
+
+from opt2vla.dataset.card import FORCE_PLOT, dataset_card, plot_force_by_band
+from opt2vla.dataset.gr00t_export import export_v21, validate_v21_export
+from opt2vla.dataset.lerobot_writer import aggregate
+from opt2vla.provenance import RELEASE_PACKAGES, code_version
+from opt2vla.robot.model import asset_dir
+from schemas.artifacts import ArtifactRef
+from schemas.dataset import ReleaseConfig
+from storage import artifact_digest, fetch_artifact, find_artifact, open_store, write_artifact
+from storage.releases import RELEASE_STAGE, list_releases, publish_release
+from tasks.rollouts import LAYOUT
+
+CONTROLLER_FILES = ("policy.pt", "policy.onnx", "checkpoint.pt")
+
+
+def _upstream(shards: dict[str, list[ArtifactRef]], libraries: dict[str, ArtifactRef],
+              controllers: dict[str, ArtifactRef]) -> dict[str, str]:
+    up = {f"rollouts/{s}/{i}": r.digest for s, refs in shards.items() for i, r in enumerate(refs)}
+    return up | {f"to_generation/{s}": r.digest for s, r in libraries.items()} | {
+        f"fct_training/{s}": r.digest for s, r in controllers.items()}
+
+
+def release_digest(config: ReleaseConfig, shards, libraries, controllers) -> str:
+    return artifact_digest(RELEASE_STAGE, code_version(*RELEASE_PACKAGES), config.model_dump(mode="json"),
+                           _upstream(shards, libraries, controllers))
+
+
+def _next_version(store, name: str) -> str:
+    return f"v{len(list_releases(store, name)) + 1}"
+
+
+@task(name="build-release", task_run_name="release {config.name}")
+def build_release(config: ReleaseConfig, preset: str, seed: int, shards: dict[str, list[ArtifactRef]],
+                  libraries: dict[str, ArtifactRef], controllers: dict[str, ArtifactRef], store_url: str,
+                  version: str | None = None) -> dict:
+    """Aggregate, export, card, publish. Returns the version record (an existing one if nothing changed)."""
+    store = open_store(store_url)
+    digest = release_digest(config, shards, libraries, controllers)
+    published = [r for r in list_releases(store, config.name) if r["digest"] == digest]
+    if published and version in (None, published[-1]["version"]):
+        print(f"release {config.name}@{published[-1]['version']} already holds these inputs")
+        return published[-1]
+    if find_artifact(store, RELEASE_STAGE, digest) is None:
+        with tempfile.TemporaryDirectory(prefix="release_") as tmp:
+            summary = _build(Path(tmp), config, preset, seed, shards, libraries, controllers, store, digest)
+    else:
+        summary = find_artifact(store, RELEASE_STAGE, digest)["summary"]
+    record = publish_release(store, config.name, version or _next_version(store, config.name), digest, summary)
+    create_markdown_artifact(f"Released **{config.name}@{record['version']}** ({digest[:12]}): {summary}",
+                             key=f"release-{config.name.replace('_', '-').replace('.', '-')}")
+    return record
+
+
+def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, libraries, controllers, store,
+           digest: str) -> dict:
+    out = tmp / "release"
+    repo_id = f"opt2vla/{config.name}"
+    roots, episodes = [], []
+    for skill, refs in shards.items():
+        for i, ref in enumerate(refs):
+            folder = fetch_artifact(store, "rollouts", ref.digest, tmp / "shards" / f"{skill}-{i}")
+            roots.append(folder / "lerobot")
+            for ep in json.loads((folder / "episodes.json").read_text()):
+                index = len(episodes)
+                source = folder / "mcap" / f"{skill}_{ep['episode']:06d}.mcap"
+                (out / "mcap").mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(source, out / "mcap" / f"episode_{index:06d}.mcap")
+                episodes.append({"episode_index": index, **ep, "shard": ref.digest})
+    aggregate(roots, [f"opt2vla/shard-{k}" for k in range(len(roots))], out / "lerobot", repo_id)
+    export_v21(out / "lerobot", out / "gr00t", LAYOUT.modality(), repo_id)
+    validation = validate_v21_export(out / "gr00t", out / "lerobot", repo_id, tmp / "validation")
+    (out / "meta").mkdir()
+    (out / "meta" / "episodes.jsonl").write_text("".join(json.dumps(e) + "\n" for e in episodes))
+    provenance = {"code_version": code_version(*RELEASE_PACKAGES), "preset": preset, "seed": seed,
+                  "digests": _upstream(shards, libraries, controllers), "gr00t_validation": validation}
+    (out / "provenance").mkdir()
+    (out / "provenance" / "provenance.json").write_text(json.dumps(provenance, indent=1))
+    for skill, ref in libraries.items():
+        store.get_file(f"{ref.key_prefix}library.parquet", out / "provenance" / f"{skill}_to_library.parquet")
+    for skill, ref in controllers.items():
+        for name in CONTROLLER_FILES:
+            store.get_file(f"{ref.key_prefix}{name}", out / "provenance" / f"{skill}_fct_{name}")
+    plot_force_by_band(episodes, out / FORCE_PLOT)
+    licence = asset_dir().joinpath("LICENSE").read_text()
+    (out / "README.md").write_text(dataset_card(config.name, repo_id, episodes, LAYOUT.features(), provenance,
+                                                validation, licence))
+    summary = {"episodes": len(episodes), "frames": sum(e["frames"] for e in episodes),
+               "skills": sorted(shards), "success_rate": sum(e["success"] for e in episodes) / len(episodes),
+               "fall_rate": sum(e["fell"] for e in episodes) / len(episodes),
+               "bytes": sum(p.stat().st_size for p in out.rglob("*") if p.is_file())}
+    with write_artifact(store, stage=RELEASE_STAGE, code_version=code_version(*RELEASE_PACKAGES),
+                        config=config.model_dump(mode="json"), seed=seed,
+                        upstream=_upstream(shards, libraries, controllers), digest=digest) as writer:
+        for path in sorted(p for p in out.rglob("*") if p.is_file()):
+            writer.add_file(path.relative_to(out).as_posix(), path)
+        writer.summary.update(summary)
+    return summary

@@ -1,0 +1,100 @@
+"""Prefect task of the rollouts stage: record one shard of a skill's episode plan as an artifact (a LeRobot v3.0
+shard dataset written with LeRobot's writer, one MCAP per episode, the episodes' metadata).
+
+The artifact appears only complete (manifest last), so a shard killed mid-episode leaves nothing behind, and its
+rerun records the same episodes: the plan and the seeds are functions of the shard's config."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import torch
+from prefect import task
+
+from opt2vla.control.references import ReferenceLibrary
+from opt2vla.dataset.lerobot_writer import write_episodes
+from opt2vla.dataset.mcap_log import write_episode_mcap
+from opt2vla.provenance import ROLLOUT_PACKAGES, code_version
+from opt2vla.robot import g1_constants as g1
+from opt2vla.rollouts.recorder import EpisodeSpec, record_batch
+from schemas.artifacts import ArtifactRef
+from schemas.dataset import FrameLayout, RolloutConfig
+from storage import artifact_digest, find_artifact, open_store, write_artifact
+
+STAGE = "rollouts"
+LAYOUT = FrameLayout(g1.JOINT_NAMES, g1.ARM_JOINT_NAMES)
+
+
+def _config(skill: str, shard: int, specs: list[EpisodeSpec], config: RolloutConfig) -> dict:
+    return {"skill": skill, "shard": shard, "episodes": [vars(s) for s in specs],
+            "simulations_per_batch": config.simulations_per_batch, "seed": config.seed}
+
+
+def _upstream(library: ArtifactRef, controller: ArtifactRef) -> dict[str, str]:
+    return {"to_generation": library.digest, "fct_training": controller.digest}
+
+
+def shard_digest(skill: str, shard: int, specs: list[EpisodeSpec], config: RolloutConfig, library: ArtifactRef,
+                 controller: ArtifactRef) -> str:
+    return artifact_digest(STAGE, code_version(*ROLLOUT_PACKAGES), _config(skill, shard, specs, config),
+                           _upstream(library, controller))
+
+
+def existing_shard(skill: str, shard: int, specs: list[EpisodeSpec], config: RolloutConfig, library: ArtifactRef,
+                   controller: ArtifactRef, store_url: str) -> ArtifactRef | None:
+    digest = shard_digest(skill, shard, specs, config, library, controller)
+    manifest = find_artifact(open_store(store_url), STAGE, digest)
+    return None if manifest is None else ArtifactRef(stage=STAGE, digest=digest, store_url=store_url,
+                                                     summary=manifest["summary"])
+
+
+def _cache_key(context, p: dict) -> str:
+    digest = shard_digest(p["skill"], p["shard"], p["specs"], p["config"], p["library"], p["controller"])
+    return f"{STAGE}/{digest}@{p['store_url']}"
+
+
+@task(name="record-rollout-shard", cache_key_fn=_cache_key, persist_result=True,
+      task_run_name="record {skill} shard {shard}")
+def record_rollout_shard(skill: str, shard: int, specs: list[EpisodeSpec], config: RolloutConfig,
+                         library: ArtifactRef, controller: ArtifactRef, store_url: str) -> ArtifactRef:
+    store = open_store(store_url)
+    digest = shard_digest(skill, shard, specs, config, library, controller)
+    with tempfile.TemporaryDirectory(prefix="rollouts_") as tmp:
+        folder = Path(tmp)
+        store.get_file(f"{library.key_prefix}library.parquet", folder / "library.parquet")
+        store.get_file(f"{controller.key_prefix}policy.pt", folder / "policy.pt")
+        references = ReferenceLibrary(pq.read_table(folder / "library.parquet"))
+        policy = torch.jit.load(str(folder / "policy.pt"))
+        summaries: list[dict] = []
+        (folder / "mcap").mkdir()
+
+        def episodes() -> Iterator[tuple[dict, str]]:
+            for b in range(0, len(specs), config.simulations_per_batch):
+                batch = specs[b: b + config.simulations_per_batch]
+                seed = config.seed * 1_000_003 + shard * 1009 + b
+                for ep in record_batch(skill, references, policy, batch, seed,
+                                       metadata={"controller": controller.digest, "library": library.digest}):
+                    write_episode_mcap(folder / "mcap" / f"{skill}_{ep.spec.index:06d}.mcap", ep.control, ep.jpegs,
+                                       {k: json.dumps(v) for k, v in ep.summary().items()})
+                    summaries.append(ep.summary())
+                    yield ep.frames, ep.prompt
+                print(f"{skill} shard {shard}: {len(summaries)}/{len(specs)} episodes recorded")
+
+        write_episodes(episodes(), folder / "lerobot", f"opt2vla/{skill}-shard-{shard}", LAYOUT)
+        (folder / "episodes.json").write_text(json.dumps(summaries, indent=1))
+        with write_artifact(store, stage=STAGE, code_version=code_version(*ROLLOUT_PACKAGES),
+                            config=_config(skill, shard, specs, config), seed=config.seed,
+                            upstream=_upstream(library, controller), digest=digest) as writer:
+            for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+                if path.name not in ("library.parquet", "policy.pt"):
+                    writer.add_file(path.relative_to(folder).as_posix(), path)
+            writer.summary.update({
+                "skill": skill, "shard": shard, "episodes": len(summaries),
+                "frames": sum(s["frames"] for s in summaries),
+                "success_rate": sum(s["success"] for s in summaries) / max(len(summaries), 1),
+                "fall_rate": sum(s["fell"] for s in summaries) / max(len(summaries), 1)})
+    return ArtifactRef(stage=STAGE, digest=digest, store_url=store_url, summary=writer.manifest["summary"])
