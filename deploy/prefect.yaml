@@ -34,3 +34,17 @@ deployments:
     parameters:
       params: {preset: local, skills: [wipe, shelf_push, box_pickup], variants: [MO, FC, FCT], store: .factory/store}
     work_pool: {name: factory}
+
+  - name: rollouts
+    entrypoint: flows/rollouts.py:rollouts
+    description: Rollout shards recorded by the FCT controllers (camera, proprioception, forces, MCAP).
+    parameters:
+      params: {preset: local, skills: [wipe, shelf_push, box_pickup], store: .factory/store}
+    work_pool: {name: factory}
+
+  - name: release
+    entrypoint: flows/release.py:release
+    description: "The versioned dataset release: LeRobot v3.0, GR00T v2.1, MCAP, card."
+    parameters:
+      params: {preset: local, skills: [wipe, shelf_push, box_pickup], store: .factory/store, version: null}
+    work_pool: {name: factory}

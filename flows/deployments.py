@@ -6,6 +6,8 @@ from prefect import serve
 
 from flows.factory import FactoryParams, factory
 from flows.fct_training import FctTrainingParams, fct_training
+from flows.release import ReleaseParams, release
+from flows.rollouts import RolloutParams, rollouts
 from flows.to_generation import ToGenerationParams, to_generation
 from schemas.skills import SKILLS
 
@@ -23,6 +25,12 @@ def deployments(schedule: str | None, preset: str, store: str) -> list:
             name="fct_training",
             parameters={"params": FctTrainingParams(preset=preset, store=store).model_dump(mode="json")},
             description="Force-conditioned PPO controllers (MO / FC / FCT) per skill."),
+        rollouts.to_deployment(
+            name="rollouts", parameters={"params": RolloutParams(preset=preset, store=store).model_dump()},
+            description="Rollout shards recorded by the FCT controllers (camera, proprioception, forces, MCAP)."),
+        release.to_deployment(
+            name="release", parameters={"params": ReleaseParams(preset=preset, store=store).model_dump()},
+            description="The versioned dataset release: LeRobot v3.0, GR00T v2.1, MCAP, card."),
     ]
 
 

@@ -66,7 +66,7 @@ PRESETS: dict[str, Preset] = {
                       box_offsets_m=((0.0, 0.0), (0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02))),
     ), fct_training=PPOSettings(num_envs=128, iterations=50, imitation_rounds=4, critic_warmup_iterations=10,
                                 init_noise_std=_FINE_TUNE_STD, learning_rate=_FINE_TUNE_LR),
-        rollouts=RolloutConfig(episodes=60, episodes_per_shard=10, simulations_per_batch=10),
+        rollouts=RolloutConfig(episodes=30, episodes_per_shard=5, simulations_per_batch=5),
         release=ReleaseConfig(name="g1-force-bench")),
     "paper": Preset(name="paper", to_generation=_to(
         WipeGrid(forces_n=_PAPER_FORCES, table_heights_m=(0.66, 0.665, 0.67, 0.675, 0.68),

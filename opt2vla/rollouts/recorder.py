@@ -14,6 +14,7 @@ import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import mujoco
 import numpy as np
 import torch
 from PIL import Image
@@ -23,7 +24,7 @@ from opt2vla.control.references import ReferenceLibrary
 from opt2vla.dataset.mcap_log import ControlLog
 from opt2vla.evaluation.force_tracking import EVALUATED_HANDS, EVALUATION_RANDOMIZATION, sustained_window
 from opt2vla.robot import g1_constants as g1
-from opt2vla.sim.batched import CONTROL_DT_S, Sensing
+from opt2vla.sim.batched import CONTROL_DT_S, BatchedSim, Sensing
 from opt2vla.sim.render import CameraRenderer
 from opt2vla.skills.box_pickup import box_pickup_success
 from opt2vla.skills.shelf_push import shelf_push_success
@@ -95,6 +96,20 @@ def _success(skill: str, scene: dict, sensing: dict[str, np.ndarray], box: np.nd
     return wipe_success(sensing["ee_pos"][:, hand, :2], sensing["palm_force"][:, hand] > CONTACT_THRESHOLD_N)
 
 
+class _SimulationViews:
+    """Each simulation's model (fetched once: a batch model copy costs ~50 ms) and a reused data refreshed per step."""
+
+    def __init__(self, sim: BatchedSim):
+        self.sim = sim
+        self.models, self.datas = zip(*(sim.get_data(e) for e in range(sim.num_envs)), strict=True)
+
+    def __call__(self, env: int) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        shard = self.sim._shard_of(env)
+        data = shard.batch.get_data(env - shard.first, self.datas[env])
+        mujoco.mj_forward(self.models[env], data)
+        return self.models[env], data
+
+
 def record_batch(skill: str, library: ReferenceLibrary, policy: Callable[[torch.Tensor], torch.Tensor],
                  specs: list[EpisodeSpec], seed: int, metadata: dict | None = None) -> list[RecordedEpisode]:
     """Run ``specs`` at once (one simulation each) with ``policy`` (the FCT actor) and record every episode."""
@@ -117,9 +132,10 @@ def record_batch(skill: str, library: ReferenceLibrary, policy: Callable[[torch.
     alive = np.ones(n, dtype=bool)
     fell = np.zeros(n, dtype=bool)
     camera = CameraRenderer(model)
+    views = _SimulationViews(env.sim)
     try:
         obs = env.get_observations()
-        _capture(env, env.sim.sense(), env.current_references(), 0.0, alive, robot_bodies, box_body, camera, logs,
+        _capture(views, env.sim.sense(), env.current_references(), 0.0, alive, robot_bodies, box_body, camera, logs,
                  frames, jpegs, library.target_force_n[trajectories])
         for step in range(1, n_steps + 1):
             with torch.inference_mode():
@@ -134,7 +150,7 @@ def record_batch(skill: str, library: ReferenceLibrary, policy: Callable[[torch.
             ended = done.numpy()
             fell |= alive & ended & ~extras["time_outs"].numpy()
             alive &= ~ended
-            _capture(env, s, ref, step * CONTROL_DT_S, record, robot_bodies, box_body,
+            _capture(views, s, ref, step * CONTROL_DT_S, record, robot_bodies, box_body,
                      camera if step % CONTROL_STEPS_PER_FRAME == 0 else None, logs, frames, jpegs,
                      library.target_force_n[trajectories])
             if not alive.any():
@@ -161,14 +177,14 @@ def record_batch(skill: str, library: ReferenceLibrary, policy: Callable[[torch.
     return episodes
 
 
-def _capture(env: ForceTrackingEnv, s: Sensing, ref, t_s: float, which: np.ndarray, robot_bodies: np.ndarray,
+def _capture(views: _SimulationViews, s: Sensing, ref, t_s: float, which: np.ndarray, robot_bodies: np.ndarray,
              box_body: int | None, camera: CameraRenderer | None, logs: list[dict], frames: list[dict],
              jpegs: list[list], target_force_n: np.ndarray) -> None:
     """Append the 200 Hz log row of every recorded simulation and, with ``camera``, its 50 Hz dataset frame."""
     ee_target_local = in_base_frame(ref.ee_pos, s.base_pos, s.base_quat)
     ee_local = in_base_frame(s.ee_pos, s.base_pos, s.base_quat)
     for e in np.flatnonzero(which):
-        model, data = env.sim.get_data(int(e))
+        model, data = views(int(e))
         row = {"t_s": t_s, "joint_pos": s.joint_pos[e], "joint_vel": s.joint_vel[e], "joint_torque": s.joint_torque[e],
                "ee_target": ref.ee_pos[e], "ee_pos": s.ee_pos[e], "force_ref": ref.contact_force_n[e],
                "palm_force": s.palm_force[e], "body_pos": data.xpos[robot_bodies].copy(),

@@ -10,6 +10,7 @@ import urllib.request
 
 from flows.server import free_port
 from storage import list_artifacts, open_store
+from storage.releases import list_releases
 
 
 def _wait_for(predicate, timeout_s: float, what: str) -> None:
@@ -39,7 +40,7 @@ def test_served_factory_deployment_runs_to_completion(tmp_path):
                 with urllib.request.urlopen(request, timeout=2) as response:
                     import json
 
-                    return {d["name"] for d in json.load(response)} >= {"factory", "to_generation"}
+                    return {d["name"] for d in json.load(response)} >= {"factory", "to_generation", "rollouts", "release"}
             except OSError:
                 return False
 
@@ -54,6 +55,8 @@ def test_served_factory_deployment_runs_to_completion(tmp_path):
         assert trigger.stdout.strip().splitlines()[-1] == "COMPLETED", trigger.stderr[-3000:]
         skills = {m["summary"]["skill"] for m in list_artifacts(open_store(str(store)), "to_generation")}
         assert skills == {"wipe", "shelf_push", "box_pickup"}
+        [record] = list_releases(open_store(str(store)))  # the factory ends in a release
+        assert record["name"] == "g1-force-smoke" and record["summary"]["episodes"] == 6
         # the UI is served at the root
         request = urllib.request.Request(f"http://127.0.0.1:{port}/", headers={"Accept": "text/html"})
         with urllib.request.urlopen(request, timeout=5) as response:

@@ -1,0 +1,44 @@
+"""The episode plan and the recorder: balanced bands, deterministic plans, and recorded episodes whose frames,
+control log and metadata agree with the simulation."""
+
+import numpy as np
+import torch
+
+from opt2vla.dataset.mcap_log import read_topics, write_episode_mcap
+from opt2vla.rollouts.plan import plan_episodes, shards_of
+from opt2vla.rollouts.recorder import CONTROL_STEPS_PER_FRAME, EpisodeSpec, record_batch
+from schemas.dataset import CAMERA_SHAPE, band_of
+
+
+def test_the_plan_alternates_the_bands_present_and_is_a_function_of_its_seed(library):
+    """The fixture library holds 8 N (firm) and 14 N (strong): episodes alternate between them."""
+    plan = plan_episodes(library, 6, seed=3)
+    assert [band_of(library.target_force_n[e.trajectory]) for e in plan] == ["firm", "strong"] * 3
+    assert plan == plan_episodes(library, 6, seed=3) and plan != plan_episodes(library, 6, seed=4)
+    assert [len(s) for s in shards_of(plan, 4)] == [4, 2]
+
+
+def test_a_recorded_batch_holds_consistent_frames_logs_and_metadata(library, tmp_path):
+    """A zero policy keeps the default pose: the robot stands, never grips, and every stream has its rate."""
+    specs = [EpisodeSpec(index=0, trajectory=0, appearance=1), EpisodeSpec(index=1, trajectory=1, appearance=4)]
+    episodes = record_batch("box_pickup", library, lambda obs: torch.zeros(len(obs), 29), specs, seed=0)
+    for ep, spec in zip(episodes, specs, strict=True):
+        n_steps = len(ep.control.t_s)
+        n_frames = len(ep.frames["image"])
+        assert n_frames == len(ep.jpegs) == (n_steps - 1) // CONTROL_STEPS_PER_FRAME + 1
+        assert ep.frames["image"].shape[1:] == CAMERA_SHAPE and ep.frames["image"].dtype == np.uint8
+        assert ep.frames["observation.state"].shape == (n_frames, 78) and ep.frames["action"].shape == (n_frames, 14)
+        np.testing.assert_allclose(ep.frames["action"][:, 12:], ep.control.force_ref[::CONTROL_STEPS_PER_FRAME])
+        np.testing.assert_allclose(ep.frames["observation.state"][:, :29],
+                                   ep.control.joint_pos[::CONTROL_STEPS_PER_FRAME])
+        assert ep.target_force_n == library.target_force_n[spec.trajectory] and not ep.fell and not ep.success
+        assert ep.measured_force_n < 1.0  # never reaches the box
+        summary = ep.summary()
+        assert summary["appearance"] == spec.appearance and summary["prompt"] == ep.prompt
+        assert summary["prompt"] == ("Pick up the box firmly." if spec.trajectory == 0 else
+                                     "Pick up the box strongly.")
+    assert not np.array_equal(episodes[0].frames["image"][0], episodes[1].frames["image"][0])  # appearances differ
+    path = write_episode_mcap(tmp_path / "e.mcap", episodes[0].control, episodes[0].jpegs, {"skill": "box_pickup"})
+    topics = read_topics(path)
+    assert topics["/joint_states"] == len(episodes[0].control.t_s)
+    assert topics["/camera/chest"] == len(episodes[0].jpegs)
