@@ -308,13 +308,14 @@ def stage_rollouts(
 
 @stage_app.command("release")
 def stage_release(
+    skill: SkillsOption = None,
     preset: PresetOption = "local",
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
     version: Annotated[str | None, typer.Option(help="version to publish; default: the next vN")] = None,
 ) -> None:
     """Publish the preset's rollouts as a versioned dataset release (rollouts recorded first if missing)."""
-    skills, url = _checked_stage_inputs(None, preset, store, s3_endpoint_url)
+    skills, url = _checked_stage_inputs(skill, preset, store, s3_endpoint_url)
 
     def call():
         from flows.release import ReleaseParams, release
@@ -328,14 +329,20 @@ ReleaseArgument = Annotated[str, typer.Argument(help="NAME (the latest version) 
 
 
 @dataset_app.command("list")
-def dataset_list(store: StoreOption = DEFAULT_STORE, s3_endpoint_url: EndpointOption = None) -> None:
+def dataset_list(store: StoreOption = DEFAULT_STORE, s3_endpoint_url: EndpointOption = None,
+                 as_json: Annotated[bool, typer.Option("--json", help="print the version records as JSON")] = False
+                 ) -> None:
     """Every published release in the store, oldest first."""
     from storage.releases import list_releases
 
+    records = list_releases(_open_checked_store(store, s3_endpoint_url))
+    if as_json:
+        print(json.dumps(records))
+        return
     table = Table(title=f"releases in {store}")
     for column in ("release", "latest", "episodes", "frames", "size", "created", "digest"):
-        table.add_column(column)
-    for r in list_releases(_open_checked_store(store, s3_endpoint_url)):
+        table.add_column(column, overflow="fold")
+    for r in records:
         summary = r["summary"]
         table.add_row(f"{r['name']}@{r['version']}", "yes" if r["latest"] else "", str(summary.get("episodes")),
                       str(summary.get("frames")), f"{summary.get('bytes', 0) / 1e6:.1f} MB", r["created"][:19],

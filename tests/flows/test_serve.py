@@ -40,7 +40,8 @@ def test_served_factory_deployment_runs_to_completion(tmp_path):
                 with urllib.request.urlopen(request, timeout=2) as response:
                     import json
 
-                    return {d["name"] for d in json.load(response)} >= {"factory", "to_generation", "rollouts", "release"}
+                    names = {d["name"] for d in json.load(response)}
+                    return names >= {"factory", "to_generation", "rollouts", "release"}
             except OSError:
                 return False
 
