@@ -612,6 +612,12 @@ def bench_ppo(
 ) -> None:
     """PPO control steps/s including updates vs the raw physics ceiling (mj_step/s on the same cores / 5)."""
     from opt2vla.control.benchmark import bench_ppo as run
+
+    _print_result(run(_smoke_library(skill), skill, num_envs, iterations), as_json, "PPO throughput")
+
+
+def _smoke_library(skill: str):
+    """The smoke preset's reference library of ``skill``, solved here (a few seconds)."""
     from opt2vla.control.references import ReferenceLibrary
     from opt2vla.skills import get_skill
     from opt2vla.trajopt.library import case_groups, solve_group, tables
@@ -619,9 +625,33 @@ def bench_ppo(
 
     get_skill(skill)
     config = get_preset("smoke").to_generation[skill]
-    results = [r for group in case_groups(config) for r in solve_group(group, config.solver)]
-    knots, _ = tables(results)
-    _print_result(run(ReferenceLibrary(knots), skill, num_envs, iterations), as_json, "PPO throughput")
+    knots, _ = tables([r for group in case_groups(config) for r in solve_group(group, config.solver)])
+    return ReferenceLibrary(knots)
+
+
+@bench_app.command("write")
+def bench_write(
+    as_json: Annotated[bool, typer.Option("--json", help="print only the JSON result")] = False,
+    skill: Annotated[str, typer.Option(help="skill whose recorded episode is written")] = "box_pickup",
+    episodes: Annotated[int, typer.Option(min=2, help="episodes written (copies of one recorded episode)")] = 8,
+) -> None:
+    """Dataset write frames/s: two shards with streaming encoding + LeRobot aggregation vs LeRobot's native
+    add_frame/save_episode (PNG path) on the same frames."""
+    from opt2vla.rollouts.benchmark import bench_write as run
+
+    _print_result(run(_smoke_library(skill), skill, episodes), as_json, "dataset write")
+
+
+@bench_app.command("shards")
+def bench_shards(
+    as_json: Annotated[bool, typer.Option("--json", help="print only the JSON result")] = False,
+    skill: Annotated[str, typer.Option(help="skill recorded")] = "box_pickup",
+    shards: Annotated[int, typer.Option(min=2, help="one-episode shards recorded")] = 4,
+) -> None:
+    """Rollout shards (simulation, rendering, MCAP, LeRobot writing) on one worker process vs two."""
+    from opt2vla.rollouts.benchmark import bench_shards as run
+
+    _print_result(run(_smoke_library(skill), skill, shards), as_json, "rollout shards")
 
 
 @bench_app.command("factory")

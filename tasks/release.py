@@ -18,11 +18,11 @@ from opt2vla.dataset.gr00t_export import export_v21, validate_v21_export
 from opt2vla.dataset.lerobot_writer import aggregate
 from opt2vla.provenance import RELEASE_PACKAGES, code_version
 from opt2vla.robot.model import asset_dir
+from opt2vla.rollouts.shard import LAYOUT, mcap_name
 from schemas.artifacts import ArtifactRef
 from schemas.dataset import ReleaseConfig
 from storage import artifact_digest, fetch_artifact, find_artifact, open_store, write_artifact
 from storage.releases import RELEASE_STAGE, list_releases, publish_release
-from tasks.rollouts import LAYOUT
 
 CONTROLLER_FILES = ("policy.pt", "policy.onnx", "checkpoint.pt")
 
@@ -76,7 +76,7 @@ def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, lib
             roots.append(folder / "lerobot")
             for ep in json.loads((folder / "episodes.json").read_text()):
                 index = len(episodes)
-                source = folder / "mcap" / f"{skill}_{ep['episode']:06d}.mcap"
+                source = folder / "mcap" / mcap_name(skill, ep["episode"])
                 (out / "mcap").mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(source, out / "mcap" / f"episode_{index:06d}.mcap")
                 episodes.append({"episode_index": index, **ep, "shard": ref.digest})

@@ -6,9 +6,7 @@ rerun records the same episodes: the plan and the seeds are functions of the sha
 
 from __future__ import annotations
 
-import json
 import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -16,17 +14,14 @@ import torch
 from prefect import task
 
 from opt2vla.control.references import ReferenceLibrary
-from opt2vla.dataset.lerobot_writer import write_episodes
-from opt2vla.dataset.mcap_log import write_episode_mcap
 from opt2vla.provenance import ROLLOUT_PACKAGES, code_version
-from opt2vla.robot import g1_constants as g1
-from opt2vla.rollouts.recorder import EpisodeSpec, record_batch
+from opt2vla.rollouts.recorder import EpisodeSpec
+from opt2vla.rollouts.shard import record_shard
 from schemas.artifacts import ArtifactRef
-from schemas.dataset import FrameLayout, RolloutConfig
+from schemas.dataset import RolloutConfig
 from storage import artifact_digest, find_artifact, open_store, write_artifact
 
 STAGE = "rollouts"
-LAYOUT = FrameLayout(g1.JOINT_NAMES, g1.ARM_JOINT_NAMES)
 
 
 def _config(skill: str, shard: int, specs: list[EpisodeSpec], config: RolloutConfig) -> dict:
@@ -65,33 +60,18 @@ def record_rollout_shard(skill: str, shard: int, specs: list[EpisodeSpec], confi
     digest = shard_digest(skill, shard, specs, config, library, controller)
     with tempfile.TemporaryDirectory(prefix="rollouts_") as tmp:
         folder = Path(tmp)
-        store.get_file(f"{library.key_prefix}library.parquet", folder / "library.parquet")
-        store.get_file(f"{controller.key_prefix}policy.pt", folder / "policy.pt")
-        references = ReferenceLibrary(pq.read_table(folder / "library.parquet"))
-        policy = torch.jit.load(str(folder / "policy.pt"))
-        summaries: list[dict] = []
-        (folder / "mcap").mkdir()
-
-        def episodes() -> Iterator[tuple[dict, str]]:
-            for b in range(0, len(specs), config.simulations_per_batch):
-                batch = specs[b: b + config.simulations_per_batch]
-                seed = config.seed * 1_000_003 + shard * 1009 + b
-                for ep in record_batch(skill, references, policy, batch, seed,
-                                       metadata={"controller": controller.digest, "library": library.digest}):
-                    write_episode_mcap(folder / "mcap" / f"{skill}_{ep.spec.index:06d}.mcap", ep.control, ep.jpegs,
-                                       {k: json.dumps(v) for k, v in ep.summary().items()})
-                    summaries.append(ep.summary())
-                    yield ep.frames, ep.prompt
-                print(f"{skill} shard {shard}: {len(summaries)}/{len(specs)} episodes recorded")
-
-        write_episodes(episodes(), folder / "lerobot", f"opt2vla/{skill}-shard-{shard}", LAYOUT)
-        (folder / "episodes.json").write_text(json.dumps(summaries, indent=1))
+        store.get_file(f"{library.key_prefix}library.parquet", folder / "inputs" / "library.parquet")
+        store.get_file(f"{controller.key_prefix}policy.pt", folder / "inputs" / "policy.pt")
+        references = ReferenceLibrary(pq.read_table(folder / "inputs" / "library.parquet"))
+        policy = torch.jit.load(str(folder / "inputs" / "policy.pt"))
+        summaries = record_shard(skill, shard, specs, references, policy, config.simulations_per_batch,
+                                 config.seed, folder / "shard",
+                                 metadata={"controller": controller.digest, "library": library.digest})
         with write_artifact(store, stage=STAGE, code_version=code_version(*ROLLOUT_PACKAGES),
                             config=_config(skill, shard, specs, config), seed=config.seed,
                             upstream=_upstream(library, controller), digest=digest) as writer:
-            for path in sorted(p for p in folder.rglob("*") if p.is_file()):
-                if path.name not in ("library.parquet", "policy.pt"):
-                    writer.add_file(path.relative_to(folder).as_posix(), path)
+            for path in sorted(p for p in (folder / "shard").rglob("*") if p.is_file()):
+                writer.add_file(path.relative_to(folder / "shard").as_posix(), path)
             writer.summary.update({
                 "skill": skill, "shard": shard, "episodes": len(summaries),
                 "frames": sum(s["frames"] for s in summaries),

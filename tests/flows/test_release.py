@@ -79,7 +79,7 @@ def test_a_killed_shard_leaves_nothing_and_its_rerun_records_the_same_episodes(p
     victim = subprocess.Popen([*CLI, *args], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                               start_new_session=True)
     deadline = time.monotonic() + 600
-    while not list((tmp_path / "tmp").glob("rollouts_*/lerobot")):  # the shard is recording its episodes
+    while not list((tmp_path / "tmp").glob("rollouts_*/shard/lerobot")):  # the shard is recording its episodes
         assert time.monotonic() < deadline and victim.poll() is None
         time.sleep(0.2)
     time.sleep(2.0)
