@@ -6,6 +6,7 @@ import json
 import tempfile
 from pathlib import Path
 
+import onnx
 import pyarrow.parquet as pq
 from prefect import task
 
@@ -35,6 +36,11 @@ def existing_controller(skill: str, variant: Variant, settings: PPOSettings, lib
                                                      summary=manifest["summary"])
 
 
+def embed_onnx_weights(path: Path) -> None:
+    """torch's exporter writes the weights beside the graph (``policy.onnx.data``): ship one self-contained file."""
+    onnx.save_model(onnx.load(str(path)), str(path), save_as_external_data=False)
+
+
 def _cache_key(context, parameters: dict) -> str:
     p = parameters
     return f"{STAGE}/{controller_digest(p['skill'], p['variant'], p['settings'], p['library'])}@{p['store_url']}"
@@ -53,6 +59,7 @@ def train_fct_controller(skill: str, variant: Variant, settings: PPOSettings, li
         store.get_file(f"{library.key_prefix}library.parquet", folder / "library.parquet")
         references = ReferenceLibrary(pq.read_table(folder / "library.parquet"))
         result = train_controller(skill, Variant(variant), references, settings, folder / "out", seed=seed)
+        embed_onnx_weights(result.policy_onnx)
         (folder / "curves.json").write_text(json.dumps(result.curves))
         with write_artifact(store, stage=STAGE, code_version=code_version(*FCT_TRAINING_PACKAGES),
                             config=_config(skill, variant, settings), seed=seed,

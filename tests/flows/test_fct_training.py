@@ -18,3 +18,17 @@ def test_fct_training_trains_exports_and_caches(prefect_api, tmp_path):
     assert verify_artifact(open_store(store), "fct_training", ref.digest) == []
     again = fct_training(params)
     assert again == first
+    # the ONNX export stands alone (weights embedded) and agrees with the TorchScript one
+    import numpy as np
+    import onnx
+    import torch
+    from onnx.reference import ReferenceEvaluator
+
+    folder = tmp_path / "fetched"
+    open_store(store).get_file(f"{ref.key_prefix}policy.onnx", folder / "policy.onnx")
+    open_store(store).get_file(f"{ref.key_prefix}policy.pt", folder / "policy.pt")
+    obs = np.random.default_rng(0).normal(size=(3, 630)).astype(np.float32)
+    session = ReferenceEvaluator(onnx.load(str(folder / "policy.onnx")))
+    onnx_action = session.run(None, {session.input_names[0]: obs})[0]
+    torch_action = torch.jit.load(str(folder / "policy.pt"))(torch.from_numpy(obs)).detach().numpy()
+    np.testing.assert_allclose(onnx_action, torch_action, atol=1e-4)
