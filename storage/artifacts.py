@@ -204,7 +204,7 @@ def write_artifact(
 def _commit_manifest_last(writer: ArtifactWriter, store: ObjectStore) -> dict[str, Any]:
     """Generic commit (S3): clear leftovers of an interrupted write, upload the files, then the manifest."""
     prefix = writer.prefix
-    files = {name: _entry(_chunks_of(item)) for name, item in writer._items.items()}
+    files = {name: file_entry(_chunks_of(item)) for name, item in writer._items.items()}
     manifest, text = writer._manifest(files)
     if store.exists(f"{prefix}/{MANIFEST}"):
         raise ArtifactExistsError(f"artifact {writer.stage}/{writer.digest} already exists in {store.url}")
@@ -322,7 +322,7 @@ def verify_artifact(store: ObjectStore, stage: str, digest: str) -> list[str]:
         if stored_size != entry["size"]:
             problems.append(f"size mismatch for '{name}': manifest {entry['size']} bytes, stored {stored_size} bytes")
             continue
-        stored = _entry(store.iter_bytes(key))
+        stored = file_entry(store.iter_bytes(key))
         if stored["sha256"] != entry["sha256"]:
             problems.append(f"sha256 mismatch for '{name}': manifest {entry['sha256']}, stored {stored['sha256']}")
     expected = {f"{prefix}/{name}" for name in manifest["files"]} | {f"{prefix}/{MANIFEST}"}
@@ -347,7 +347,7 @@ def fetch_artifact(store: ObjectStore, stage: str, digest: str, dest_dir: str | 
         path = dest.joinpath(*name.split("/"))
         with atomic_path(path) as tmp:
             store.get_file(f"{prefix}/{name}", tmp)
-            got = _entry(read_chunks(tmp))
+            got = file_entry(read_chunks(tmp))
             if got != {"size": entry["size"], "sha256": entry["sha256"]}:
                 raise ArtifactCorruptError(
                     f"file '{name}' of artifact {stage}/{digest} in {store.url} does not match its manifest: "
@@ -412,7 +412,7 @@ class _Hashing:
         return {"size": self._size, "sha256": self._sha.hexdigest()}
 
 
-def _entry(chunks: Iterable[bytes]) -> dict[str, Any]:
+def file_entry(chunks: Iterable[bytes]) -> dict[str, Any]:
     """`{"size", "sha256"}` of a stream of bytes."""
     hashing = _Hashing(chunks)
     for _ in hashing:

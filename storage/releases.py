@@ -15,7 +15,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from storage.artifacts import MANIFEST, _entry, artifact_prefix, find_artifact
+from storage.artifacts import MANIFEST, artifact_prefix, file_entry, find_artifact
 from storage.atomic import atomic_path, read_chunks, write_chunks
 from storage.errors import ArtifactCorruptError, ArtifactNotFoundError, StorageError
 from storage.store import ObjectStore
@@ -122,7 +122,7 @@ def pull_release(store: ObjectStore, record: dict, dest: Path, formats: list[str
     counts = {"downloaded": 0, "kept": 0}
     for name, entry in sorted(files.items()):
         path = dest.joinpath(*name.split("/"))
-        if path.is_file() and path.stat().st_size == entry["size"] and _entry(read_chunks(path)) == _sized(entry):
+        if path.is_file() and path.stat().st_size == entry["size"] and file_entry(read_chunks(path)) == _sized(entry):
             counts["kept"] += 1
         else:
             _download(store, prefix, name, entry, path, record)
@@ -137,7 +137,7 @@ def _download(store: ObjectStore, prefix: str, name: str, entry: dict, path: Pat
     """One file, verified before it is renamed into place."""
     with atomic_path(path) as tmp:
         store.get_file(f"{prefix}/{name}", tmp)
-        if _entry(read_chunks(tmp)) != _sized(entry):
+        if file_entry(read_chunks(tmp)) != _sized(entry):
             raise ArtifactCorruptError(f"file '{name}' of release {record['name']}@{record['version']} in "
                                        f"{store.url} does not match its manifest")
 
@@ -168,6 +168,6 @@ def verify_release_dir(dest: Path) -> list[str]:
             problems.append(f"missing file '{name}'")
         elif path.stat().st_size != entry["size"]:
             problems.append(f"size mismatch for '{name}': manifest {entry['size']} bytes, found {path.stat().st_size}")
-        elif _entry(read_chunks(path))["sha256"] != entry["sha256"]:
+        elif file_entry(read_chunks(path))["sha256"] != entry["sha256"]:
             problems.append(f"sha256 mismatch for '{name}' (corrupted or modified)")
     return problems
