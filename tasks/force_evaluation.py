@@ -24,7 +24,7 @@ def evaluate_preset(preset_name: str, store_url: str, skills: list[str], variant
                     seed: int = 0, command: str = "") -> dict:
     """Evaluate every (skill, variant) controller of the preset over its whole library (every force level); write
     ``force_tracking.json`` (Table I), ``force_tracking.md``, ``force_tracking_episodes.json``, the figures and
-    ``provenance.json`` (command, preset, seed, store, digests) into ``out_dir``. Controllers must exist already."""
+    ``provenance.json`` (command, preset, seed, digests) into ``out_dir``. Controllers must exist already."""
     preset = get_preset(preset_name)
     store = open_store(store_url)
     results: dict[str, dict[str, dict]] = {}
@@ -56,7 +56,7 @@ def evaluate_preset(preset_name: str, store_url: str, skills: list[str], variant
     (out_dir / "force_tracking.md").write_text(table_markdown(table))
     (out_dir / "force_tracking_episodes.json").write_text(json.dumps(results))
     (out_dir / "provenance.json").write_text(json.dumps(
-        {"command": command, "preset": preset_name, "seed": seed, "store": store_url, "digests": digests}, indent=1))
+        {"command": command, "preset": preset_name, "seed": seed, "digests": digests}, indent=1))
     plot_force_distributions(results, out_dir / "force_distributions.png")
     if "box_pickup" in results:
         plot_pickup_fits(results["box_pickup"], out_dir / "pickup_force_fits.png")
