@@ -32,3 +32,12 @@ def test_fct_training_trains_exports_and_caches(prefect_api, tmp_path):
     onnx_action = session.run(None, {session.input_names[0]: obs})[0]
     torch_action = torch.jit.load(str(folder / "policy.pt"))(torch.from_numpy(obs)).detach().numpy()
     np.testing.assert_allclose(onnx_action, torch_action, atol=1e-4)
+    # and the evaluation reads the stored controller: Table I, figures and provenance
+    from tasks.force_evaluation import evaluate_preset
+
+    table = evaluate_preset("smoke", store, ["box_pickup"], [Variant.MO], tmp_path / "eval", command="test")
+    row = table["box_pickup"]["MO"]
+    assert row["5"]["episodes"] == 1 and row["15"]["episodes"] == 1 and row["10"]["episodes"] == 0
+    assert row["avg"]["episodes"] == 2 and row["avg"]["mae_n"] is not None
+    assert {p.name for p in (tmp_path / "eval").iterdir()} >= {"force_tracking.json", "force_tracking.md",
+                                                              "force_distributions.png", "provenance.json"}
