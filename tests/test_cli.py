@@ -16,7 +16,9 @@ def run(*args: str) -> subprocess.CompletedProcess:
 
 HELP_COMMANDS = [[], ["scene"], ["scene", "render"], ["robot", "check"], ["bench", "sim"], ["bench", "render"],
                  ["factory"], ["stage", "to"], ["stage", "fct"], ["artifacts", "list"], ["serve"], ["replay"],
-                 ["bench", "to"], ["bench", "factory"], ["bench", "ppo"]]
+                 ["bench", "to"], ["bench", "factory"], ["bench", "ppo"], ["bench", "write"], ["bench", "shards"],
+                 ["stage", "rollouts"], ["stage", "release"], ["eval", "forces"], ["dataset", "list"],
+                 ["dataset", "info"], ["dataset", "pull"], ["dataset", "verify"], ["dataset", "diff"]]
 
 
 @pytest.mark.parametrize("command", HELP_COMMANDS)
@@ -63,3 +65,34 @@ def test_robot_check_prints_json_last():
 def test_unknown_variant_is_named_with_the_allowed_ones(tmp_path):
     done = run("stage", "fct", "--variant", "XYZ", "--store", str(tmp_path / "store"))
     assert done.returncode == 2 and "unknown variant 'XYZ' (allowed: MO, FC, FCT)" in done.stderr
+
+
+def _publish(store, version: str, episodes: list[dict], state_dim: int) -> None:
+    from storage import write_artifact
+    from storage.releases import RELEASE_STAGE, publish_release
+
+    info = {"features": {"observation.state": {"dtype": "float32", "shape": [state_dim]}}}
+    with write_artifact(store, stage=RELEASE_STAGE, code_version="test", config={"name": "g1-x", "v": version},
+                        seed=0, upstream={"rollouts/wipe/0": version * 32}) as writer:
+        writer.add_bytes("lerobot/meta/info.json", json.dumps(info).encode())
+        writer.add_bytes("meta/episodes.jsonl", "".join(json.dumps(e) + "\n" for e in episodes).encode())
+    publish_release(store, "g1-x", version, writer.digest, {"episodes": len(episodes)})
+
+
+def test_dataset_info_and_diff_report_counts_config_and_schema(tmp_path):
+    from storage import open_store
+
+    store = open_store(str(tmp_path / "store"))
+    wipe = {"skill": "wipe", "band": "firm"}
+    _publish(store, "v1", [wipe, wipe], 78)
+    _publish(store, "v2", [wipe, {"skill": "wipe", "band": "strong"}], 80)
+    info = json.loads(run("dataset", "info", "g1-x", "--json", "--store", str(tmp_path / "store")).stdout)
+    assert info["release"] == "g1-x@v2" and info["counts"] == {"wipe": {"firm": 1, "strong": 1}}
+    diff = json.loads(run("dataset", "diff", "g1-x@v1", "g1-x@v2", "--json", "--store",
+                          str(tmp_path / "store")).stdout.strip().splitlines()[-1])
+    assert diff["counts"] == {"wipe/firm": [2, 1], "wipe/strong": [None, 1]}
+    assert diff["config"] == {"v": ["v1", "v2"]} and list(diff["upstream"]) == ["rollouts/wipe/0"]
+    assert diff["features"]["observation.state"] == [{"dtype": "float32", "shape": [78]},
+                                                     {"dtype": "float32", "shape": [80]}]
+    missing = run("dataset", "info", "g1-x@v9", "--store", str(tmp_path / "store"))
+    assert missing.returncode == 2 and "versions: v1, v2" in missing.stderr
