@@ -3,28 +3,24 @@ two worker processes; shards whose artifact exists are not recorded again."""
 
 from __future__ import annotations
 
-import io
 import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import pyarrow.parquet as pq
 from prefect import flow
 from prefect.task_runners import ProcessPoolTaskRunner
 from pydantic import BaseModel, Field
 
 from flows.fct_training import FctTrainingParams, fct_training
 from flows.to_generation import wait_with_progress
-from opt2vla.control.references import ReferenceLibrary
 from opt2vla.rollouts.plan import plan_episodes, shards_of
 from schemas.artifacts import ArtifactRef
 from schemas.control import Variant
 from schemas.presets import get_preset
 from schemas.skills import SKILLS
-from storage import open_store
 from tasks.fct_training import existing_controller
 from tasks.rollouts import existing_shard, record_rollout_shard
-from tasks.to_generation import existing_library
+from tasks.to_generation import existing_library, load_library
 
 
 class RolloutParams(BaseModel):
@@ -34,11 +30,6 @@ class RolloutParams(BaseModel):
 
 
 DEFAULT_ROLLOUT_PARAMS = RolloutParams()
-
-
-def _library(ref: ArtifactRef) -> ReferenceLibrary:
-    return ReferenceLibrary(pq.read_table(io.BytesIO(open_store(ref.store_url).get_bytes(
-        f"{ref.key_prefix}library.parquet"))))
 
 
 @flow(name="rollouts", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
@@ -58,7 +49,7 @@ def rollouts(params: RolloutParams = DEFAULT_ROLLOUT_PARAMS) -> dict[str, list[A
     refs: dict[str, list] = {}
     pending = []
     for skill in params.skills:
-        plan = shards_of(plan_episodes(_library(libraries[skill]), config.episodes, config.seed),
+        plan = shards_of(plan_episodes(load_library(libraries[skill]), config.episodes, config.seed),
                          config.episodes_per_shard)
         refs[skill] = []
         for shard, specs in enumerate(plan):

@@ -7,15 +7,14 @@ import tempfile
 from pathlib import Path
 
 import onnx
-import pyarrow.parquet as pq
 from prefect import task
 
-from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.training import train_controller
 from opt2vla.provenance import FCT_TRAINING_PACKAGES, code_version
 from schemas.artifacts import ArtifactRef
 from schemas.control import PPOSettings, Variant
 from storage import artifact_digest, find_artifact, open_store, write_artifact
+from tasks.to_generation import load_library
 
 STAGE = "fct_training"
 
@@ -56,8 +55,7 @@ def train_fct_controller(skill: str, variant: Variant, settings: PPOSettings, li
     digest = controller_digest(skill, variant, settings, library)
     with tempfile.TemporaryDirectory(prefix="fct_") as tmp:
         folder = Path(tmp)
-        store.get_file(f"{library.key_prefix}library.parquet", folder / "library.parquet")
-        references = ReferenceLibrary(pq.read_table(folder / "library.parquet"))
+        references = load_library(library)
         result = train_controller(skill, Variant(variant), references, settings, folder / "out", seed=seed)
         embed_onnx_weights(result.policy_onnx)
         (folder / "curves.json").write_text(json.dumps(result.curves))

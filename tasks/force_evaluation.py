@@ -6,10 +6,8 @@ import json
 import tempfile
 from pathlib import Path
 
-import pyarrow.parquet as pq
 import torch
 
-from opt2vla.control.references import ReferenceLibrary
 from opt2vla.evaluation.force_tracking import evaluate_force_tracking
 from opt2vla.evaluation.report import force_tracking_table, plot_force_distributions, plot_pickup_fits, table_markdown
 from schemas.control import Variant
@@ -17,7 +15,7 @@ from schemas.errors import ConfigError
 from schemas.presets import get_preset
 from storage import open_store
 from tasks.fct_training import existing_controller
-from tasks.to_generation import existing_library
+from tasks.to_generation import existing_library, load_library
 
 
 def evaluate_preset(preset_name: str, store_url: str, skills: list[str], variants: list[Variant], out_dir: Path,
@@ -35,8 +33,7 @@ def evaluate_preset(preset_name: str, store_url: str, skills: list[str], variant
             if library_ref is None:
                 raise ConfigError(f"no {skill} reference library for preset {preset_name!r} in {store_url}: "
                                   f"run `opt2vla stage to --skill {skill} --preset {preset_name}` first")
-            store.get_file(f"{library_ref.key_prefix}library.parquet", Path(tmp) / f"{skill}.parquet")
-            library = ReferenceLibrary(pq.read_table(Path(tmp) / f"{skill}.parquet"))
+            library = load_library(library_ref)
             digests[skill] = {"to_generation": library_ref.digest}
             for variant in variants:
                 ref = existing_controller(skill, variant, preset.fct_training, library_ref, store_url)

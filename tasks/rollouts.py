@@ -9,17 +9,16 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
-import pyarrow.parquet as pq
 import torch
 from prefect import task
 
-from opt2vla.control.references import ReferenceLibrary
 from opt2vla.provenance import ROLLOUT_PACKAGES, code_version
 from opt2vla.rollouts.recorder import EpisodeSpec
 from opt2vla.rollouts.shard import record_shard
 from schemas.artifacts import ArtifactRef
 from schemas.dataset import RolloutConfig
 from storage import artifact_digest, find_artifact, open_store, write_artifact
+from tasks.to_generation import load_library
 
 STAGE = "rollouts"
 
@@ -60,9 +59,8 @@ def record_rollout_shard(skill: str, shard: int, specs: list[EpisodeSpec], confi
     digest = shard_digest(skill, shard, specs, config, library, controller)
     with tempfile.TemporaryDirectory(prefix="rollouts_") as tmp:
         folder = Path(tmp)
-        store.get_file(f"{library.key_prefix}library.parquet", folder / "inputs" / "library.parquet")
         store.get_file(f"{controller.key_prefix}policy.pt", folder / "inputs" / "policy.pt")
-        references = ReferenceLibrary(pq.read_table(folder / "inputs" / "library.parquet"))
+        references = load_library(library)
         policy = torch.jit.load(str(folder / "inputs" / "policy.pt"))
         summaries = record_shard(skill, shard, specs, references, policy, config.simulations_per_batch,
                                  config.seed, folder / "shard",

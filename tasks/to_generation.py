@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import tempfile
 from pathlib import Path
 
@@ -10,6 +11,7 @@ from prefect import task
 from prefect.artifacts import create_markdown_artifact
 from prefect.cache_policies import NO_CACHE
 
+from opt2vla.control.references import ReferenceLibrary
 from opt2vla.provenance import TO_GENERATION_PACKAGES, code_version
 from opt2vla.trajopt.library import Case, case_groups, solve_group, summary_stats, tables
 from opt2vla.trajopt.report import markdown_summary, plot_library
@@ -30,6 +32,12 @@ def existing_library(config: ToGenerationConfig, store_url: str) -> ArtifactRef 
     manifest = find_artifact(open_store(store_url), STAGE, library_digest(config))
     return None if manifest is None else ArtifactRef(stage=STAGE, digest=manifest["digest"], store_url=store_url,
                                                      summary=manifest["summary"])
+
+
+def load_library(ref: ArtifactRef) -> ReferenceLibrary:
+    """A stored reference library, read straight from its artifact."""
+    raw = open_store(ref.store_url).get_bytes(f"{ref.key_prefix}library.parquet")
+    return ReferenceLibrary(pq.read_table(io.BytesIO(raw)))
 
 
 def groups_of(config: ToGenerationConfig) -> list[list[Case]]:
