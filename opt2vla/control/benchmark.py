@@ -1,4 +1,8 @@
-"""PPO training throughput (collection and updates) against the raw physics ceiling on the same cores."""
+"""PPO training throughput (collection and updates) against the raw physics ceiling on the same cores.
+
+Besides the ratio, the result splits an iteration into collection and update, and states the best ratio this
+update cost allows (collection at the raw ceiling, update unchanged): on a CPU the update, not the simulator, is
+what bounds PPO throughput."""
 
 from __future__ import annotations
 
@@ -26,11 +30,33 @@ def bench_ppo(library: ReferenceLibrary, skill: str, num_envs: int = 128, iterat
         env.sim.reset()
         runner = OnPolicyRunner(env, runner_config(settings), log_dir=None, device="cpu")
         runner.learn(num_learning_iterations=1)  # warm-up: first-iteration allocations
+        update_s = _time_updates(runner)
         start = time.perf_counter()
         runner.learn(num_learning_iterations=iterations)
-        control = iterations * settings.num_steps_per_env * num_envs / (time.perf_counter() - start)
+        total_s = time.perf_counter() - start
     finally:
         env.close()
+    samples = iterations * settings.num_steps_per_env * num_envs
     ceiling = raw_physics / SUBSTEPS
-    return {"skill": skill, "variant": variant.value, "num_envs": num_envs, "control_steps_per_s": control,
-            "raw_ceiling_control_steps_per_s": ceiling, "ratio": control / ceiling}
+    update_total_s = sum(update_s)
+    return {"skill": skill, "variant": variant.value, "num_envs": num_envs,
+            "control_steps_per_s": samples / total_s, "raw_ceiling_control_steps_per_s": ceiling,
+            "ratio": samples / total_s / ceiling,
+            "collection_control_steps_per_s": samples / (total_s - update_total_s),
+            "update_s_per_iteration": update_total_s / iterations,
+            "ratio_bound_by_update": (samples / ceiling) / (samples / ceiling + update_total_s)}
+
+
+def _time_updates(runner: OnPolicyRunner) -> list[float]:
+    """Wrap the runner's PPO update so that each call's duration is recorded in the returned list."""
+    durations: list[float] = []
+    update = runner.alg.update
+
+    def timed_update() -> dict[str, float]:
+        start = time.perf_counter()
+        losses = update()
+        durations.append(time.perf_counter() - start)
+        return losses
+
+    runner.alg.update = timed_update
+    return durations

@@ -1,6 +1,8 @@
 import numpy as np
+import pytest
 import torch
 
+from opt2vla.control.benchmark import bench_ppo
 from opt2vla.control.training import train_controller
 from schemas.control import PPOSettings, Variant
 
@@ -42,3 +44,11 @@ def test_the_imitation_warm_start_brings_the_actor_to_the_to_command(library, tm
     before = _command_error(torch.jit.load(str(untrained.policy_jit)), library, Variant.FCT)
     after = _command_error(torch.jit.load(str(warm.policy_jit)), library, Variant.FCT)
     assert after < 0.2 * before
+
+
+def test_ppo_benchmark_splits_an_iteration_into_collection_and_update(library):
+    result = bench_ppo(library, "box_pickup", num_envs=4, iterations=1)
+    assert result["ratio"] == pytest.approx(result["control_steps_per_s"] / result["raw_ceiling_control_steps_per_s"])
+    assert result["collection_control_steps_per_s"] > result["control_steps_per_s"]
+    assert result["update_s_per_iteration"] > 0
+    assert result["ratio"] < result["ratio_bound_by_update"] < 1
