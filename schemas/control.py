@@ -83,7 +83,10 @@ class PPOSettings(BaseModel):
         "warm start before PPO: DAgger rounds of one episode per env on the TO commands, the first executing the "
         "TO command, later ones the actor (0 = none; FCT imitates the TO torques too, MO and FC the TO joint "
         "positions only)"))
-    imitation_epochs: int = Field(10, ge=1)
+    imitation_epochs: int = Field(5, ge=1, description="passes over the aggregated imitation data per round")
+    imitation_batch_size: int = Field(2048, ge=1, description=(
+        "samples per imitation gradient step: a fixed size, so a round with more data takes more steps (PPO's "
+        "mini-batch count would make ever larger steps and under-fit: 4x worse action error on the bench data)"))
     imitation_learning_rate: float = Field(1e-3, gt=0)
     critic_warmup_iterations: int = Field(0, ge=0, description=(
         "PPO iterations with the actor frozen after the warm start, so the first policy gradients use a fitted "

@@ -41,6 +41,11 @@ _FINE_TUNE_STD = 0.1
 _FINE_TUNE_LR = 1e-4
 _SHELF_POSITIONS = tuple((dx, dy) for dx in (-0.02, 0.0, 0.02) for dy in (-0.03, 0.0, 0.03)) + ((0.03, 0.03),)
 
+# bench: the DAgger warm start alone. Measured on wipe FCT (bench library, seed 0): 3 rounds give 2.8 N MAE, and
+# 10 critic-only + 50 PPO iterations after them (std 0.1, lr 1e-4) raise it to 13.1 N: at this sample budget PPO
+# trades the force for the easier tracking rewards. The smoke and local presets still run PPO after the warm start.
+_BENCH_TRAINING = PPOSettings(num_envs=128, iterations=0, imitation_rounds=3)
+
 PRESETS: dict[str, Preset] = {
     "smoke": Preset(name="smoke", to_generation=_to(
         WipeGrid(forces_n=(5.0, 15.0)),
@@ -64,8 +69,7 @@ PRESETS: dict[str, Preset] = {
         ShelfPushGrid(forces_n=_BENCH_FORCES, box_offsets_m=_SHELF_POSITIONS),
         BoxPickupGrid(forces_n=(3.0, *_BENCH_FORCES[4:]),
                       box_offsets_m=((0.0, 0.0), (0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02))),
-    ), fct_training=PPOSettings(num_envs=128, iterations=50, imitation_rounds=4, critic_warmup_iterations=10,
-                                init_noise_std=_FINE_TUNE_STD, learning_rate=_FINE_TUNE_LR),
+    ), fct_training=_BENCH_TRAINING,
         rollouts=RolloutConfig(episodes=30, episodes_per_shard=5, simulations_per_batch=5),
         release=ReleaseConfig(name="g1-force-bench")),
     "paper": Preset(name="paper", to_generation=_to(

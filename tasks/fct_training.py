@@ -66,5 +66,5 @@ def train_fct_controller(skill: str, variant: Variant, settings: PPOSettings, li
                 writer.add_file(path.name, path)
             writer.add_file("curves.json", folder / "curves.json")
             writer.summary.update({"skill": skill, "variant": Variant(variant).value, "iterations": settings.iterations,
-                                   **{f"final_{k}": v[-1] for k, v in result.curves.items()}})
+                                   **{f"final_{k}": v[-1] for k, v in result.curves.items() if v}})
     return ArtifactRef(stage=STAGE, digest=digest, store_url=store_url, summary=writer.manifest["summary"])

@@ -39,6 +39,9 @@ def runner_config(settings: PPOSettings) -> dict:
     }
 
 
+PPO_CURVES = ("reward_per_step", "contact_force_error_n", "fall_rate")
+
+
 @dataclass
 class TrainingResult:
     checkpoint: Path
@@ -50,7 +53,7 @@ class TrainingResult:
 
 
 def imitate_to_commands(runner: OnPolicyRunner, env: ForceTrackingEnv, settings: PPOSettings,
-                        generator: torch.Generator) -> float:
+                        generator: torch.Generator) -> list[float]:
     """Warm start by DAgger on the TO commands (``env.expert_action``): the first round executes the TO command
     (with noise), later rounds the actor's own action, and every visited observation is labelled with the TO
     command; the actor's mean is regressed on all of them after each round. Plain behaviour cloning fails here:
@@ -58,13 +61,13 @@ def imitate_to_commands(runner: OnPolicyRunner, env: ForceTrackingEnv, settings:
 
     Written by hand because rsl-rl's distillation expects a trained teacher network; here the teacher is the TO
     itself. FCT imitates the command with the TO torques, MO and FC the TO joint positions (no torque supervision).
-    Returns the final mean squared action error."""
+    Returns the mean squared action error after each round."""
     with_torque = env.variant == Variant.FCT
     actor = runner.alg.actor
     optimizer = torch.optim.Adam(actor.mlp.parameters(), lr=settings.imitation_learning_rate)
     observations: list[TensorDict] = []
     targets: list[torch.Tensor] = []
-    loss = float("nan")
+    losses: list[float] = []
     for round_ in range(settings.imitation_rounds):
         obs = env.reset_all()
         actor.eval()
@@ -79,19 +82,18 @@ def imitate_to_commands(runner: OnPolicyRunner, env: ForceTrackingEnv, settings:
         data, target = torch.cat(observations), torch.cat(targets)
         if round_ == 0:
             actor.update_normalization(data)
-        loss = _regress(actor, optimizer, data, target, settings, generator)
+        losses.append(_regress(actor, optimizer, data, target, settings, generator))
     actor.obs_normalization = False  # freeze the input statistics: PPO's rollouts must not shift what was imitated
     env.reset_all()
-    return loss
+    return losses
 
 
 def _regress(actor: torch.nn.Module, optimizer: torch.optim.Optimizer, data: TensorDict, target: torch.Tensor,
              settings: PPOSettings, generator: torch.Generator) -> float:
-    batch = max(len(target) // settings.num_mini_batches, 1)
     actor.train()
     loss = torch.tensor(float("nan"))
     for _ in range(settings.imitation_epochs):
-        for ids in torch.randperm(len(target), generator=generator).split(batch):
+        for ids in torch.randperm(len(target), generator=generator).split(settings.imitation_batch_size):
             loss = torch.nn.functional.mse_loss(actor(data[ids]), target[ids])
             optimizer.zero_grad()
             loss.backward()
@@ -116,19 +118,20 @@ def train_controller(skill: str, variant: Variant, library: ReferenceLibrary, se
     torch.manual_seed(seed)
     out_dir.mkdir(parents=True, exist_ok=True)
     env = ForceTrackingEnv(skill, library, variant, settings.num_envs, env_config, seed=seed)
-    curves: dict[str, list[float]] = {"reward_per_step": [], "contact_force_error_n": [], "fall_rate": []}
+    curves: dict[str, list[float]] = {"imitation_action_mse": [], **{key: [] for key in PPO_CURVES}}
     threads = torch.get_num_threads()
     torch.set_num_threads(settings.torch_threads)
     try:
         runner = OnPolicyRunner(env, runner_config(settings), log_dir=None, device="cpu")
-        imitation_mse = (imitate_to_commands(runner, env, settings, torch.Generator().manual_seed(seed))
-                         if settings.imitation_rounds else None)
+        if settings.imitation_rounds:
+            curves["imitation_action_mse"] = imitate_to_commands(runner, env, settings,
+                                                                 torch.Generator().manual_seed(seed))
         if settings.critic_warmup_iterations:
             fit_critic(runner, settings.critic_warmup_iterations)
         for _ in range(settings.iterations):
             env.stats.clear()
             runner.learn(num_learning_iterations=1)
-            for key in curves:
+            for key in PPO_CURVES:
                 curves[key].append(env.stats.mean(key))
         checkpoint = out_dir / "checkpoint.pt"
         runner.save(str(checkpoint))
@@ -138,14 +141,18 @@ def train_controller(skill: str, variant: Variant, library: ReferenceLibrary, se
         torch.set_num_threads(threads)
         env.close()
     png = plot_curves(curves, f"{skill} {variant.value}", out_dir / "training_curves.png")
-    return TrainingResult(checkpoint, out_dir / "policy.pt", out_dir / "policy.onnx", png, curves, imitation_mse)
+    imitation = curves["imitation_action_mse"]
+    return TrainingResult(checkpoint, out_dir / "policy.pt", out_dir / "policy.onnx", png, curves,
+                          imitation[-1] if imitation else None)
 
 
 def plot_curves(curves: dict[str, list[float]], title: str, out: Path) -> Path:
-    fig, axes = plt.subplots(1, len(curves), figsize=(4 * len(curves), 3))
-    for ax, (name, values) in zip(axes, curves.items(), strict=True):
-        ax.plot(range(1, len(values) + 1), values)
-        ax.set(xlabel="PPO iteration", title=name)
+    """One panel per non-empty curve: the imitation rounds' action error, then the PPO iterations' curves."""
+    shown = {name: values for name, values in curves.items() if values} or {"no training steps": []}
+    fig, axes = plt.subplots(1, len(shown), figsize=(4 * len(shown), 3), squeeze=False)
+    for ax, (name, values) in zip(axes[0], shown.items(), strict=True):
+        ax.plot(range(1, len(values) + 1), values, marker="o" if len(values) < 10 else None)
+        ax.set(xlabel="DAgger round" if name == "imitation_action_mse" else "PPO iteration", title=name)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(out, dpi=100)

@@ -36,7 +36,7 @@ def _command_error(policy, library, variant) -> float:
 
 
 def test_the_imitation_warm_start_brings_the_actor_to_the_to_command(library, tmp_path):
-    common = dict(num_envs=2, iterations=0, hidden_dims=(64, 64), num_mini_batches=4)
+    common = dict(num_envs=2, iterations=0, hidden_dims=(64, 64), imitation_batch_size=512)
     untrained = train_controller("box_pickup", Variant.FCT, library, PPOSettings(**common), tmp_path / "a")
     warm = train_controller("box_pickup", Variant.FCT, library, PPOSettings(**common, imitation_rounds=2),
                             tmp_path / "b")
