@@ -41,6 +41,7 @@ def test_the_imitation_warm_start_brings_the_actor_to_the_to_command(library, tm
     warm = train_controller("box_pickup", Variant.FCT, library, PPOSettings(**common, imitation_rounds=2),
                             tmp_path / "b")
     assert untrained.imitation_mse is None and warm.imitation_mse < 0.05
+    assert len(warm.curves["imitation_action_mse"]) == 2 and warm.curves["reward_per_step"] == []
     before = _command_error(torch.jit.load(str(untrained.policy_jit)), library, Variant.FCT)
     after = _command_error(torch.jit.load(str(warm.policy_jit)), library, Variant.FCT)
     assert after < 0.2 * before
