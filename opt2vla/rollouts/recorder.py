@@ -104,10 +104,7 @@ class _SimulationViews:
         self.models, self.datas = zip(*(sim.get_data(e) for e in range(sim.num_envs)), strict=True)
 
     def __call__(self, env: int) -> tuple[mujoco.MjModel, mujoco.MjData]:
-        shard = self.sim._shard_of(env)
-        data = shard.batch.get_data(env - shard.first, self.datas[env])
-        mujoco.mj_forward(self.models[env], data)
-        return self.models[env], data
+        return self.models[env], self.sim.refresh_data(env, self.models[env], self.datas[env])
 
 
 def record_batch(skill: str, library: ReferenceLibrary, policy: Callable[[torch.Tensor], torch.Tensor],

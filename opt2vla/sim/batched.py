@@ -279,12 +279,20 @@ class BatchedSim:
         return TensorDict(out, batch_size=[n])
 
     def get_data(self, env: int) -> tuple[mujoco.MjModel, mujoco.MjData]:
-        """One simulation as a model and data with derived quantities computed (for rendering or inspection)."""
+        """One simulation as a model and data with derived quantities computed (for rendering or inspection). The
+        model is a copy (~50 ms): to follow a simulation over time, keep it and refresh the data with
+        :meth:`refresh_data`."""
         shard = self._shard_of(env)
         model = shard.batch.get_model(env - shard.first)
-        data = shard.batch.get_data(env - shard.first)
+        return model, self.refresh_data(env, model, shard.batch.get_data(env - shard.first))
+
+    def refresh_data(self, env: int, model: mujoco.MjModel, data: mujoco.MjData) -> mujoco.MjData:
+        """Copy simulation ``env``'s current state into ``data`` (made by :meth:`get_data` with ``model``) and
+        compute its derived quantities."""
+        shard = self._shard_of(env)
+        shard.batch.get_data(env - shard.first, data)
         mujoco.mj_forward(model, data)
-        return model, data
+        return data
 
 
 def _sensor_slice_range(model: mujoco.MjModel, names: Sequence[str]) -> np.ndarray:

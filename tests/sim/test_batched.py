@@ -54,9 +54,13 @@ def test_each_simulation_keeps_its_own_scene_parameters(pickup):
             assert model.body("pickup_box").mass[0] == pytest.approx(p.box_mass_kg)
             assert data.body("table").xpos[2] == pytest.approx(p.table_height_m)
             assert data.body("pickup_box").xpos[2] == pytest.approx(p.table_height_m + 0.07, abs=1e-6)
+        views = [sim.get_data(env) for env in range(len(params))]
         _run(sim, 100)  # 0.5 s: the box stays on its own table
+        qpos = sim.sense().base_pos
         for env, p in enumerate(params):
-            _, data = sim.get_data(env)
+            model, data = views[env]
+            assert sim.refresh_data(env, model, data) is data  # the kept data follows the simulation
+            assert data.qpos[:3] == pytest.approx(qpos[env])
             assert data.body("pickup_box").xpos[2] == pytest.approx(p.table_height_m + 0.07, abs=2e-3)
     finally:
         sim.close()
