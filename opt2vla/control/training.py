@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -53,21 +55,27 @@ class TrainingResult:
 
 
 def imitate_to_commands(runner: OnPolicyRunner, env: ForceTrackingEnv, settings: PPOSettings,
-                        generator: torch.Generator) -> list[float]:
+                        generator: torch.Generator) -> tuple[list[float], list[float]]:
     """Warm start by DAgger on the TO commands (``env.expert_action``): the first round executes the TO command
     (with noise), later rounds the actor's own action, and every visited observation is labelled with the TO
     command; the actor's mean is regressed on all of them after each round. Plain behaviour cloning fails here:
     the action history makes "repeat the last action" a near-perfect fit that never follows the reference.
 
+    After each round the actor runs one noiseless training episode, and the round whose actor tracked the reference
+    contact force best is kept: the closed-loop force is very sensitive to small action errors, and more rounds do
+    not reliably lower it (bench pickup FCT: 2.1 N after one round, 4.1 N after three).
+
     Written by hand because rsl-rl's distillation expects a trained teacher network; here the teacher is the TO
     itself. FCT imitates the command with the TO torques, MO and FC the TO joint positions (no torque supervision).
-    Returns the mean squared action error after each round."""
+    Returns, per round, the mean squared action error and the closed-loop contact-force error (N)."""
     with_torque = env.variant == Variant.FCT
     actor = runner.alg.actor
     optimizer = torch.optim.Adam(actor.mlp.parameters(), lr=settings.imitation_learning_rate)
     observations: list[TensorDict] = []
     targets: list[torch.Tensor] = []
     losses: list[float] = []
+    force_errors: list[float] = []
+    best_state: dict | None = None
     for round_ in range(settings.imitation_rounds):
         obs = env.reset_all()
         actor.eval()
@@ -83,9 +91,27 @@ def imitate_to_commands(runner: OnPolicyRunner, env: ForceTrackingEnv, settings:
         if round_ == 0:
             actor.update_normalization(data)
         losses.append(_regress(actor, optimizer, data, target, settings, generator))
+        force_errors.append(closed_loop_force_error(actor, env))
+        if force_errors[-1] <= min(force_errors):
+            best_state = copy.deepcopy(actor.state_dict())
+    actor.load_state_dict(best_state)
     actor.obs_normalization = False  # freeze the input statistics: PPO's rollouts must not shift what was imitated
     env.reset_all()
-    return losses
+    return losses, force_errors
+
+
+def closed_loop_force_error(actor: torch.nn.Module, env: ForceTrackingEnv) -> float:
+    """Mean |measured - reference| contact force (N) over the in-contact steps of one noiseless episode per env
+    (the training randomization stays on); infinite if no episode reached a contact phase."""
+    obs = env.reset_all()
+    env.stats.clear()
+    actor.eval()
+    with torch.inference_mode():
+        for _ in range(env.max_episode_length):
+            obs, *_ = env.step(actor(obs))
+    error = env.stats.mean("contact_force_error_n") if env.stats.counts.get("contact_force_error_n") else math.inf
+    env.stats.clear()
+    return error
 
 
 def _regress(actor: torch.nn.Module, optimizer: torch.optim.Optimizer, data: TensorDict, target: torch.Tensor,
@@ -118,14 +144,15 @@ def train_controller(skill: str, variant: Variant, library: ReferenceLibrary, se
     torch.manual_seed(seed)
     out_dir.mkdir(parents=True, exist_ok=True)
     env = ForceTrackingEnv(skill, library, variant, settings.num_envs, env_config, seed=seed)
-    curves: dict[str, list[float]] = {"imitation_action_mse": [], **{key: [] for key in PPO_CURVES}}
+    curves: dict[str, list[float]] = {"imitation_action_mse": [], "imitation_force_error_n": [],
+                                      **{key: [] for key in PPO_CURVES}}
     threads = torch.get_num_threads()
     torch.set_num_threads(settings.torch_threads)
     try:
         runner = OnPolicyRunner(env, runner_config(settings), log_dir=None, device="cpu")
         if settings.imitation_rounds:
-            curves["imitation_action_mse"] = imitate_to_commands(runner, env, settings,
-                                                                 torch.Generator().manual_seed(seed))
+            curves["imitation_action_mse"], curves["imitation_force_error_n"] = imitate_to_commands(
+                runner, env, settings, torch.Generator().manual_seed(seed))
         if settings.critic_warmup_iterations:
             fit_critic(runner, settings.critic_warmup_iterations)
         for _ in range(settings.iterations):
@@ -152,7 +179,7 @@ def plot_curves(curves: dict[str, list[float]], title: str, out: Path) -> Path:
     fig, axes = plt.subplots(1, len(shown), figsize=(4 * len(shown), 3), squeeze=False)
     for ax, (name, values) in zip(axes[0], shown.items(), strict=True):
         ax.plot(range(1, len(values) + 1), values, marker="o" if len(values) < 10 else None)
-        ax.set(xlabel="DAgger round" if name == "imitation_action_mse" else "PPO iteration", title=name)
+        ax.set(xlabel="DAgger round" if name.startswith("imitation_") else "PPO iteration", title=name)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(out, dpi=100)

@@ -42,6 +42,7 @@ def test_the_imitation_warm_start_brings_the_actor_to_the_to_command(library, tm
                             tmp_path / "b")
     assert untrained.imitation_mse is None and warm.imitation_mse < 0.05
     assert len(warm.curves["imitation_action_mse"]) == 2 and warm.curves["reward_per_step"] == []
+    assert len(warm.curves["imitation_force_error_n"]) == 2 and min(warm.curves["imitation_force_error_n"]) < 10
     before = _command_error(torch.jit.load(str(untrained.policy_jit)), library, Variant.FCT)
     after = _command_error(torch.jit.load(str(warm.policy_jit)), library, Variant.FCT)
     assert after < 0.2 * before
