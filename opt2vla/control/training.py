@@ -92,8 +92,12 @@ def imitate_to_commands(runner: OnPolicyRunner, env: ForceTrackingEnv, settings:
             actor.update_normalization(data)
         losses.append(_regress(actor, optimizer, data, target, settings, generator))
         force_errors.append(closed_loop_force_error(actor, env))
-        if force_errors[-1] <= min(force_errors):
+        kept = force_errors[-1] <= min(force_errors)
+        if kept:
             best_state = copy.deepcopy(actor.state_dict())
+        print(f"DAgger round {round_ + 1}/{settings.imitation_rounds}: {len(target)} samples, action MSE "
+              f"{losses[-1]:.5f}, closed-loop force error {force_errors[-1]:.2f} N{' (best so far)' if kept else ''}",
+              flush=True)  # the flows log prints: this is the stage's progress
     actor.load_state_dict(best_state)
     actor.obs_normalization = False  # freeze the input statistics: PPO's rollouts must not shift what was imitated
     env.reset_all()
