@@ -41,10 +41,10 @@ _FINE_TUNE_STD = 0.1
 _FINE_TUNE_LR = 1e-4
 _SHELF_POSITIONS = tuple((dx, dy) for dx in (-0.02, 0.0, 0.02) for dy in (-0.03, 0.0, 0.03)) + ((0.03, 0.03),)
 
-# bench: the DAgger warm start alone (the best of 3 rounds by closed-loop force error). Measured on wipe FCT (bench
-# library, seed 0): 3 rounds give 2.8 N MAE, and 10 critic-only + 50 PPO iterations after them (std 0.1, lr 1e-4)
-# raise it to 13.1 N: at this sample budget PPO trades the force for the easier tracking rewards. The smoke and
-# local presets still run PPO after the warm start.
+# bench: the DAgger warm start alone (the best of 3 rounds by closed-loop force error). Measured once on wipe FCT
+# (bench library, seed 0, an exploration run outside the repo's commands): 3 rounds give 2.8 N MAE, and 10 critic-
+# only + 50 PPO iterations after them (std 0.1, lr 1e-4) raise it to 13.1 N: at this sample budget PPO trades the
+# force for the easier tracking rewards. The smoke and local presets still run PPO after the warm start.
 _BENCH_TRAINING = PPOSettings(num_envs=128, iterations=0, imitation_rounds=3, imitation_epochs=10)
 
 PRESETS: dict[str, Preset] = {
