@@ -21,10 +21,11 @@ from opt2vla.control.history import History
 from opt2vla.control.observations import HISTORY, group_terms
 from opt2vla.control.randomization import observation_noise, sample_episode
 from opt2vla.control.references import ReferenceLibrary, ReferenceSample
+from opt2vla.control.teacher import PrivilegedTeacher
 from opt2vla.control.rewards import RewardInputs, rewards
 from opt2vla.geometry import orientation_error, quat_to_matrix
 from opt2vla.robot import g1_constants as g1
-from opt2vla.sim.batched import CONTROL_DT_S, BatchedSim, Sensing
+from opt2vla.sim.batched import CONTROL_DT_S, N_ROBOT_QPOS, NO_RESET_NOISE, BatchedSim, Sensing
 from opt2vla.skills import get_skill
 from schemas.control import ControlEnvConfig, Variant
 
@@ -105,17 +106,21 @@ class ForceTrackingEnv(VecEnv):
         self._trajectory = np.zeros(num_envs, dtype=int)
         self._t = np.zeros(num_envs)
         self._terms = group_terms(self.variant)
+        self.teacher = PrivilegedTeacher(skill, self.sim.model, num_envs, self._kp0,
+                                         force_loop=self.variant != Variant.MO,
+                                         torque_feedforward=self.variant == Variant.FCT)
         self.stats = RunningStats()
         self.reset_all()
 
     # episodes ---------------------------------------------------------------------------------------------------
     def _reset(self, ids: np.ndarray) -> None:
         n, dr = len(ids), self.cfg.randomization
+        draw = sample_episode(dr, self.rng, n, N_JOINTS)
         if dr.table_height_offset_m != (0.0, 0.0) and "table_height_m" in type(self._params[0]).model_fields:
-            offsets = self.rng.uniform(*dr.table_height_offset_m, n)
             self.sim.apply_params(ids, [self._params[i].model_copy(update={
-                "table_height_m": self._params[i].table_height_m + o}) for i, o in zip(ids, offsets, strict=True)])
-        self.sim.reset(ids)  # objects back at their placement (the robot state is set below)
+                "table_height_m": self._params[i].table_height_m + o})
+                for i, o in zip(ids, draw.table_height_offset_m, strict=True)])
+        self.sim.reset(ids, NO_RESET_NOISE)  # objects back at their placement; the robot state is set below
         self._trajectory[ids] = [self.rng.choice(self._trajectories_of[self._scene_of_env[i]]) for i in ids]
         self._t[ids] = 0.0
         ref = self.library.sample(self._trajectory[ids], self._t[ids])
@@ -124,7 +129,6 @@ class ForceTrackingEnv(VecEnv):
         qvel = np.concatenate([self.rng.normal(0, dr.reset_root_vel_std_m_s, (n, 6)),
                                self.rng.normal(0, dr.reset_joint_vel_std_rad_s, (n, N_JOINTS))], 1)
         self.sim.set_robot_state(ids, qpos, qvel)
-        draw = sample_episode(dr, self.rng, n, N_JOINTS)
         self._kp[ids] = self._kp0 * draw.kp_factor
         self._kd[ids] = self._kd0 * draw.kd_factor
         self._strength[ids] = draw.motor_strength
@@ -135,6 +139,7 @@ class ForceTrackingEnv(VecEnv):
         self._action_history.reset(ids, np.zeros((n, N_JOINTS)))
         self._actions[:, ids] = 0.0
         self._prev_joint_vel[ids] = qvel[:, 6:]
+        self.teacher.reset(ids)
         self.episode_length_buf[torch.as_tensor(ids)] = 0
 
     def reset_all(self) -> TensorDict:
@@ -149,6 +154,7 @@ class ForceTrackingEnv(VecEnv):
 
     # observations -----------------------------------------------------------------------------------------------
     def _observe(self, s: Sensing, ref: ReferenceSample) -> TensorDict:
+        self._palm_force = s.palm_force  # what the teacher's force loop measures
         noise = observation_noise(self.cfg.randomization, self.rng, self.num_envs)
         ref_rot = quat_to_matrix(ref.base_quat)
         values = {
@@ -190,7 +196,7 @@ class ForceTrackingEnv(VecEnv):
         self.episode_length_buf += 1
         s, ref = self.sim.sense(), self.current_references()
         total, terms = rewards(self._reward_inputs(s, ref), self.variant)
-        self._prev_joint_vel = s.joint_vel
+        self._prev_joint_vel = s.joint_vel.copy()  # _reset writes into it: never alias the sensing
         fell = (s.base_pos[:, 2] < self.cfg.min_base_height_m) | (-s.projected_gravity[:, 2] < self.cfg.max_tilt_cos)
         lost = np.linalg.norm(s.ee_pos[:, :2] - ref.ee_pos[:, :2], axis=-1).max(axis=1) > self.cfg.max_ee_error_m
         timeout = self._t >= self.library.duration_s(self._trajectory)
@@ -198,19 +204,30 @@ class ForceTrackingEnv(VecEnv):
         in_contact = ref.hand_in_contact
         self.stats.add("reward_per_step", total)
         self.stats.add("fall_rate", fell)
-        self.stats.add("contact_force_error_n", np.abs(s.palm_force - ref.contact_force_n)[in_contact])
-        self._joint_history.push(s.joint_pos + observation_noise(self.cfg.randomization, self.rng, 1)["joint_pos"])
+        force_error = np.abs(s.palm_force - ref.contact_force_n)[in_contact]
+        self.stats.add("contact_force_error_n", force_error)
+        noise = observation_noise(self.cfg.randomization, self.rng, self.num_envs)["joint_pos"]
+        self._joint_history.push(s.joint_pos + noise)
         self._action_history.push(action)
         extras = {"time_outs": torch.from_numpy(timeout & ~(fell | lost)),
                   "log": {f"/reward/{k}": float(v.mean()) for k, v in terms.items()}
                   | {"/termination/fell": float(fell.mean()), "/termination/lost_reference": float(lost.mean()),
-                     "/tracking/contact_force_error_n": float(np.abs(s.palm_force - ref.contact_force_n).mean())}}
+                     "/tracking/contact_force_error_n": float(force_error.mean()) if force_error.size else 0.0}}
         self.last_sensing, self.last_reference = s, ref
         if done.any():
             self._reset(np.flatnonzero(done))
             s, ref = self.sim.sense(), self.current_references()
         self._obs = self._observe(s, ref)
         return self._obs, torch.from_numpy(total).float(), torch.from_numpy(done), extras
+
+    def teacher_action(self) -> np.ndarray:
+        """The privileged teacher's action for the next control period (``teacher.py``), with the variant's loops:
+        MO without the force loop and the TO torque feedforward, FC without the feedforward, FCT with both. It
+        labels the states the student visits (DAgger, ``training.py``)."""
+        qpos = self.sim.qpos()
+        ref = self.library.sample(self._trajectory, self._t + CONTROL_DT_S)
+        target = self.teacher.action(qpos[:, :N_ROBOT_QPOS], self._palm_force, ref, qpos[:, N_ROBOT_QPOS:])
+        return (target - self.sim.default_joint_pos) / self.cfg.action_scale
 
     def expert_action(self, with_torque: bool) -> np.ndarray:
         """The TO's own command for the next control period, as an action: the reference joint positions and, with

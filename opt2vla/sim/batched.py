@@ -24,6 +24,7 @@ from opt2vla.geometry import quat_to_matrix
 from opt2vla.robot import g1_constants as g1
 from opt2vla.robot import model as robot
 from opt2vla.skills.scene import Skill
+from schemas.control import Randomization
 
 PHYSICS_DT_S = robot.PHYSICS_TIMESTEP_S
 CONTROL_DT_S = 0.005
@@ -33,14 +34,18 @@ N_ROBOT_QVEL = 6 + len(g1.JOINT_NAMES)
 ARM_JOINT_IDS = np.array([g1.JOINT_NAMES.index(j) for j in g1.ARM_JOINT_NAMES])
 
 
+_PAPER_RANDOMIZATION = Randomization()
+
+
 @dataclass(frozen=True)
 class ResetNoise:
-    """Reset noise of the paper's randomization table (zero-mean Gaussian standard deviations)."""
+    """Reset noise of the paper's randomization table (zero-mean Gaussian standard deviations), whose values are
+    ``schemas.control.Randomization``'s."""
 
-    joint_pos_rad: float = 0.03
-    joint_vel_rad_s: float = 0.06
-    base_lin_vel_m_s: float = 0.05
-    base_ang_vel_rad_s: float = 0.05
+    joint_pos_rad: float = _PAPER_RANDOMIZATION.reset_joint_pos_std_rad
+    joint_vel_rad_s: float = _PAPER_RANDOMIZATION.reset_joint_vel_std_rad_s
+    base_lin_vel_m_s: float = _PAPER_RANDOMIZATION.reset_root_vel_std_m_s
+    base_ang_vel_rad_s: float = _PAPER_RANDOMIZATION.reset_root_vel_std_m_s
 
 
 NO_RESET_NOISE = ResetNoise(0.0, 0.0, 0.0, 0.0)
@@ -239,6 +244,10 @@ class BatchedSim:
 
     def close(self) -> None:
         self._workers.shutdown(wait=True)
+
+    def qpos(self, ids: np.ndarray | None = None) -> np.ndarray:
+        """Generalized coordinates (N, nq): the robot's first (``N_ROBOT_QPOS``), then the scene's free bodies."""
+        return self._gather("qpos", ids)
 
     def sense(self, ids: np.ndarray | None = None) -> Sensing:
         qpos, qvel, sensors = self._gather("qpos", ids), self._gather("qvel", ids), self._gather("sensordata", ids)

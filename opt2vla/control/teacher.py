@@ -1,0 +1,138 @@
+"""The privileged teacher: a closed-loop controller around the TO reference that may use everything the simulator
+knows (the reference at t, the true palm forces, the object's state, the arm Jacobians).
+
+The open-loop TO command corrects nothing once the robot is off its reference, so a student that imitates it
+inherits the open-loop failures (strokes that stick, pushes that stop short, grips that slip). The teacher adds, on
+top of the TO set-points and the TO torque feedforward (``u / kp``, which a PD at the reference turns back into
+``u``), two feedback loops that act through the arm joints' PD set-points:
+
+* task-space tracking of each palm (position PI and orientation P), mapped to joint offsets by damped least squares
+  on the 6x7 arm Jacobian;
+* a force loop along each contact normal (PI on the measured palm force, with anti-windup), mapped by the arm's PD
+  compliance: a hand force ``F`` needs joint torques ``J^T F``, i.e. set-point offsets ``J^T F / kp``. Where the
+  force loop acts, the palm position is tracked in the contact's tangent plane only.
+
+The phase logic a skill needs is in when the force loop acts (:func:`force_regulated`): wherever the reference holds
+the hand in contact, except that a shelf push regulates force only once the box touches the wall (before that the
+hand tracks the push along the normal too).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from opt2vla.robot import g1_constants as g1
+from opt2vla.sim.batched import CONTROL_DT_S, N_ROBOT_QPOS
+from opt2vla.skills import shelf_push
+
+ARM_JOINTS = {side: np.array([g1.JOINT_NAMES.index(j) for j in g1.ARM_JOINT_NAMES if j.startswith(side)])
+              for side in g1.HANDS}
+CONTACT_NORMALS: dict[str, dict[int, tuple[float, float, float]]] = {
+    "wipe": {1: (0.0, 0.0, 1.0)},
+    "shelf_push": {1: (0.0, 1.0, 0.0)},
+    "box_pickup": {0: (0.0, 1.0, 0.0), 1: (0.0, -1.0, 0.0)},
+}
+"""Per skill and hand (0 left, 1 right): the surface's outward normal at the hand's contact (world frame), the
+direction of the force the surface exerts on the hand (the TO plans' ``HandContact.axis``)."""
+WALL_CONTACT_GAP_M = 0.002
+
+
+@dataclass(frozen=True)
+class TeacherGains:
+    """Feedback gains (per control step of 5 ms unless a unit says otherwise)."""
+
+    position: float = 1.0  # fraction of the palm position error corrected through the set-points
+    position_integral_per_s: float = 4.0
+    position_integral_limit_m: float = 0.05
+    orientation: float = 0.5
+    damping: float = 0.05  # damped least squares: lambda (m, rad)
+    force: float = 0.6  # extra hand force per newton of force error
+    force_integral_per_s: float = 15.0
+    force_integral_limit_n: float = 15.0
+
+
+class PrivilegedTeacher:
+    """Joint-position targets for ``num_envs`` simulations of one skill, with feedback state per simulation."""
+
+    def __init__(self, skill: str, model: mujoco.MjModel, num_envs: int, kp: np.ndarray,
+                 force_loop: bool = True, torque_feedforward: bool = True, gains: TeacherGains = TeacherGains()):
+        self.skill, self.model, self.num_envs = skill, model, num_envs
+        self.kp = np.asarray(kp, dtype=float)
+        self.force_loop, self.torque_feedforward, self.gains = force_loop, torque_feedforward, gains
+        self.normals = {h: np.asarray(n) for h, n in CONTACT_NORMALS[skill].items()}
+        self._data = mujoco.MjData(model)
+        self._sites = [model.site(s).id for s in ("left_palm", "right_palm")]
+        self._dofs = [6 + ARM_JOINTS[side] for side in g1.HANDS]
+        self._position_integral = np.zeros((num_envs, 2, 3))
+        self._force_integral = np.zeros((num_envs, 2))
+
+    def reset(self, ids: np.ndarray) -> None:
+        self._position_integral[ids] = 0.0
+        self._force_integral[ids] = 0.0
+
+    def action(self, robot_qpos: np.ndarray, palm_force: np.ndarray, ref, object_qpos: np.ndarray) -> np.ndarray:
+        """Joint-position targets (N, 29) for the next control period. ``robot_qpos`` (N, 36) measured,
+        ``palm_force`` (N, 2) measured, ``ref`` the reference sample at the end of the period, ``object_qpos``
+        (N, k) the scene's free bodies."""
+        target = ref.joint_pos + (ref.joint_torque / self.kp if self.torque_feedforward else 0.0)
+        regulated = force_regulated(self.skill, ref.hand_in_contact, object_qpos) & self.force_loop
+        g, dt = self.gains, CONTROL_DT_S
+        for e in range(self.num_envs):
+            ref_rot = self._site_frames(np.concatenate([ref.base_pos[e], ref.base_quat[e], ref.joint_pos[e]]))[1]
+            (pos, rot), jacobians = self._site_frames(robot_qpos[e]), self._jacobians()
+            for h in (0, 1):
+                error = ref.ee_pos[e, h] - pos[h]
+                normal = self.normals.get(h)
+                if regulated[e, h]:
+                    error = error - (error @ normal) * normal
+                self._position_integral[e, h] = np.clip(self._position_integral[e, h] + error * dt,
+                                                        -g.position_integral_limit_m, g.position_integral_limit_m)
+                rot_error = 0.5 * np.cross(rot[h].T, ref_rot[h].T).sum(axis=0)
+                dx = np.concatenate([g.position * error + g.position_integral_per_s * self._position_integral[e, h],
+                                     g.orientation * rot_error])
+                jac = jacobians[h]
+                dq = jac.T @ np.linalg.solve(jac @ jac.T + g.damping**2 * np.eye(6), dx)
+                if regulated[e, h]:
+                    force_error = ref.contact_force_n[e, h] - palm_force[e, h]
+                    self._force_integral[e, h] = np.clip(self._force_integral[e, h] + force_error * dt,
+                                                         -g.force_integral_limit_n, g.force_integral_limit_n)
+                    push = g.force * force_error + g.force_integral_per_s * self._force_integral[e, h]
+                    # the hand pushes into the surface (along -normal): torques J^T F, set-point shift J^T F / kp
+                    dq = dq + jac[:3].T @ (-push * normal) / self.kp[ARM_JOINTS[g1.HANDS[h]]]
+                else:
+                    self._force_integral[e, h] = 0.0
+                target[e, ARM_JOINTS[g1.HANDS[h]]] += dq
+        return target
+
+    def _site_frames(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Palm site positions (2, 3) and rotations (2, 3, 3) at a robot configuration (kinematics only)."""
+        d = self._data
+        d.qpos[:N_ROBOT_QPOS] = qpos
+        mujoco.mj_kinematics(self.model, d)
+        return d.site_xpos[self._sites].copy(), d.site_xmat[self._sites].reshape(2, 3, 3).copy()
+
+    def _jacobians(self) -> list[np.ndarray]:
+        """6x7 arm Jacobians (position rows, then rotation) of both palm sites at the last configuration."""
+        mujoco.mj_comPos(self.model, self._data)
+        out = []
+        for site, dofs in zip(self._sites, self._dofs, strict=True):
+            jacp, jacr = np.zeros((3, self.model.nv)), np.zeros((3, self.model.nv))
+            mujoco.mj_jacSite(self.model, self._data, jacp, jacr, site)
+            out.append(np.vstack([jacp[:, dofs], jacr[:, dofs]]))
+        return out
+
+
+def force_regulated(skill: str, hand_in_contact: np.ndarray, object_qpos: np.ndarray) -> np.ndarray:
+    """(N, 2) where the force loop acts: the reference's contact phases of the skill's contact hands; a shelf push
+    only once the box touches the right wall."""
+    regulated = np.asarray(hand_in_contact, dtype=bool).copy()
+    contact_hands = np.zeros(2, dtype=bool)
+    contact_hands[list(CONTACT_NORMALS[skill])] = True
+    regulated &= contact_hands
+    if skill == "shelf_push":
+        gap = shelf_push.wall_gap_m(object_qpos[:, 0:3], object_qpos[:, 3:7])
+        regulated &= (gap <= WALL_CONTACT_GAP_M)[:, None]
+    return regulated
