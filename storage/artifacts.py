@@ -29,11 +29,13 @@ from storage.errors import (
 )
 from storage.keys import validate_key
 from storage.local import LocalStore
+from storage.paths import inside
 from storage.store import ObjectStore
 
 ARTIFACTS = "artifacts"
 MANIFEST = "manifest.json"
 _DIGEST = re.compile(r"^[0-9a-f]{64}$")
+_DIGEST_PREFIX = re.compile(r"^[0-9a-f]{1,64}$")
 
 
 def canonical_json(value: Any) -> str:
@@ -287,19 +289,45 @@ def list_artifacts(store: ObjectStore, stage: str | None = None) -> list[dict[st
 
     Incomplete folders are skipped, and so are corrupt manifests (`verify_artifact` names what is wrong with them).
     """
-    folder = f"{ARTIFACTS}/{_check_stage(stage)}" if stage is not None else ARTIFACTS
     manifests = []
-    for key in store.list(folder):
-        parts = key.split("/")
-        if len(parts) != 4 or parts[3] != MANIFEST or not _DIGEST.match(parts[2]):
-            continue
+    for found_stage, digest in _with_manifest(store, stage):
         try:
-            manifest = find_artifact(store, parts[1], parts[2])
+            manifest = find_artifact(store, found_stage, digest)
         except (ArtifactCorruptError, InvalidKeyError):
             continue
         if manifest is not None:
             manifests.append(manifest)
     return manifests
+
+
+def _with_manifest(store: ObjectStore, stage: str | None) -> Iterator[tuple[str, str]]:
+    """(stage, digest) of every artifact folder (of one stage, or all) that holds a manifest, in key order."""
+    folder = f"{ARTIFACTS}/{_check_stage(stage)}" if stage is not None else ARTIFACTS
+    for key in store.list(folder):
+        parts = key.split("/")
+        if len(parts) == 4 and parts[3] == MANIFEST and _DIGEST.match(parts[2]):
+            yield parts[1], parts[2]
+
+
+def check_digest_prefix(prefix: str) -> str:
+    """`prefix` if it can start a digest (1 to 64 lowercase hex characters), else `InvalidKeyError`."""
+    if not isinstance(prefix, str) or not _DIGEST_PREFIX.match(prefix):
+        raise InvalidKeyError(f"digest {prefix!r} is not a digest or a prefix of one (1 to 64 of 0-9a-f)")
+    return prefix
+
+
+def resolve_artifact(store: ObjectStore, stage: str, prefix: str) -> dict[str, Any]:
+    """The manifest of the one complete artifact of `stage` whose digest starts with `prefix`. Unlike
+    `list_artifacts`, a corrupt or hostile manifest is not skipped: it raises `ArtifactCorruptError` naming why."""
+    check_digest_prefix(prefix)
+    matches = [digest for _, digest in _with_manifest(store, stage) if digest.startswith(prefix)]
+    if len(matches) != 1:
+        found = "no" if not matches else f"{len(matches)}"
+        raise ArtifactNotFoundError(f"{found} artifact of stage {stage!r} matches digest {prefix!r} in {store.url}")
+    manifest = find_artifact(store, stage, matches[0])
+    if manifest is None:  # removed since the listing
+        raise ArtifactNotFoundError(f"artifact {stage}/{matches[0]} is not in {store.url} (no manifest)")
+    return manifest
 
 
 def verify_artifact(store: ObjectStore, stage: str, digest: str) -> list[str]:
@@ -343,9 +371,9 @@ def fetch_artifact(store: ObjectStore, stage: str, digest: str, dest_dir: str | 
         raise ArtifactNotFoundError(f"artifact {stage}/{digest} is not in {store.url} (no manifest)")
     dest = Path(dest_dir)
     prefix = artifact_prefix(stage, digest)
+    paths = {name: inside(dest, name) for name in manifest["files"]}  # every name checked before the first write
     for name, entry in sorted(manifest["files"].items()):
-        path = dest.joinpath(*name.split("/"))
-        with atomic_path(path) as tmp:
+        with atomic_path(paths[name]) as tmp:
             store.get_file(f"{prefix}/{name}", tmp)
             got = file_entry(read_chunks(tmp))
             if got != {"size": entry["size"], "sha256": entry["sha256"]}:
@@ -376,14 +404,19 @@ def _manifest_problem(manifest: Any, stage: str, digest: str) -> str | None:
         return "is not a JSON object"
     if manifest.get("stage") != stage or manifest.get("digest") != digest:
         return f"is for {manifest.get('stage')}/{manifest.get('digest')}, not {stage}/{digest}"
-    files = manifest.get("files")
+    return files_problem(manifest.get("files"))
+
+
+def files_problem(files: Any) -> str | None:
+    """Why the `files` table of a manifest (stored, or in a pulled folder) cannot be trusted, or None: every name
+    must be a valid file name (relative, no "..", NUL or backslash: see `validate_key`) with a size and a sha256."""
     if not isinstance(files, dict):
         return "has no 'files' table"
     for name, entry in files.items():
         try:
             validate_file_name(name)
         except InvalidKeyError as exc:
-            return f"lists a bad file name: {exc}"
+            return f"lists a bad file name: {str(exc).replace('object key', 'file name', 1)}"
         size, sha = (entry.get("size"), entry.get("sha256")) if isinstance(entry, dict) else (None, None)
         if not isinstance(size, int) or not isinstance(sha, str):
             return f"has no size and sha256 for '{name}'"

@@ -8,6 +8,7 @@ from pathlib import Path
 from storage.atomic import atomic_path, read_chunks, write_chunks
 from storage.errors import ObjectNotFoundError, StorageError
 from storage.keys import TEMP_MARKER, validate_key
+from storage.paths import check_writable
 from storage.store import ObjectStore
 
 
@@ -16,6 +17,13 @@ class LocalStore(ObjectStore):
 
     def __init__(self, root: str | os.PathLike[str]) -> None:
         self._root = Path(root).expanduser().absolute()
+        if self._root.exists() and not self._root.is_dir():
+            raise StorageError(f"local store {self._root} is a file, not a folder: give a folder (new or existing)")
+
+    def check(self, *, write: bool = False) -> None:
+        """With `write`, refuse a root that could not be created or written (creates nothing)."""
+        if write:
+            check_writable(self._root, folder=True, what="to the local store")
 
     @property
     def root(self) -> Path:

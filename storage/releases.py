@@ -15,9 +15,10 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from storage.artifacts import MANIFEST, artifact_prefix, file_entry, find_artifact
+from storage.artifacts import MANIFEST, artifact_prefix, file_entry, files_problem, find_artifact
 from storage.atomic import atomic_path, read_chunks, write_chunks
 from storage.errors import ArtifactCorruptError, ArtifactNotFoundError, StorageError
+from storage.paths import inside
 from storage.store import ObjectStore
 
 RELEASES = "releases"
@@ -33,18 +34,19 @@ class ReleaseError(StorageError):
     """A release that does not exist, already exists, or a pull that would clobber other data."""
 
 
-def _check_name(kind: str, value: str) -> str:
-    if not _NAME.match(value):
+def check_name(kind: str, value: str) -> str:
+    """`value` if it is a valid dataset name or version (`kind` names which, for the message), else `ReleaseError`."""
+    if not isinstance(value, str) or not _NAME.fullmatch(value):
         raise ReleaseError(f"invalid {kind} {value!r}: lowercase letters, digits, '.', '_' or '-', at most 64")
     return value
 
 
 def _version_key(name: str, version: str) -> str:
-    return f"{RELEASES}/{_check_name('dataset name', name)}/versions/{_check_name('version', version)}.json"
+    return f"{RELEASES}/{check_name('dataset name', name)}/versions/{check_name('version', version)}.json"
 
 
 def _latest_key(name: str) -> str:
-    return f"{RELEASES}/{_check_name('dataset name', name)}/latest.json"
+    return f"{RELEASES}/{check_name('dataset name', name)}/latest.json"
 
 
 def publish_release(store: ObjectStore, name: str, version: str, digest: str, summary: dict[str, Any]) -> dict:
@@ -66,7 +68,7 @@ def publish_release(store: ObjectStore, name: str, version: str, digest: str, su
 def list_releases(store: ObjectStore, name: str | None = None) -> list[dict]:
     """Every version record (of one dataset, or all), oldest first, with ``latest`` marked."""
     records = []
-    for key in store.list(f"{RELEASES}/{_check_name('dataset name', name)}" if name else RELEASES):
+    for key in store.list(f"{RELEASES}/{check_name('dataset name', name)}" if name else RELEASES):
         parts = key.split("/")
         if len(parts) == 4 and parts[2] == "versions" and parts[3].endswith(".json"):
             records.append(json.loads(store.get_bytes(key)))
@@ -86,7 +88,7 @@ def resolve_release(store: ObjectStore, spec: str) -> dict:
     name, _, version = spec.partition("@")
     version = version or latest_version(store, name) or ""
     if not version or not store.exists(_version_key(name, version)):
-        known = [r["version"] for r in list_releases(store, name)] if _NAME.match(name) else []
+        known = [r["version"] for r in list_releases(store, name)] if _NAME.fullmatch(name) else []
         raise ReleaseError(f"no release {spec!r} in {store.url}" + (
             f" (versions: {', '.join(known)})" if known else " (no versions of that dataset)"))
     return json.loads(store.get_bytes(_version_key(name, version)))
@@ -116,12 +118,13 @@ def pull_release(store: ObjectStore, record: dict, dest: Path, formats: list[str
     files = selected_files(manifest, formats)
     marker = {"name": record["name"], "version": record["version"], "digest": record["digest"]}
     _check_destination(dest, marker)
+    paths = {name: inside(dest, name) for name in files}  # every name checked before the first write
     dest.mkdir(parents=True, exist_ok=True)
     write_chunks(dest / MARKER, [json.dumps(marker | {"formats": sorted(formats)}).encode()])
     prefix = artifact_prefix(RELEASE_STAGE, record["digest"])
     counts = {"downloaded": 0, "kept": 0}
     for name, entry in sorted(files.items()):
-        path = dest.joinpath(*name.split("/"))
+        path = paths[name]
         if path.is_file() and path.stat().st_size == entry["size"] and file_entry(read_chunks(path)) == _sized(entry):
             counts["kept"] += 1
         else:
@@ -161,9 +164,17 @@ def verify_release_dir(dest: Path) -> list[str]:
     """Problems with a pulled release folder, one line each (missing, size or sha256 mismatch); [] = intact."""
     if not (dest / MANIFEST).is_file() or not (dest / MARKER).is_file():
         return [f"{dest} is not a pulled release (no {MANIFEST} or {MARKER})"]
+    try:
+        files = json.loads((dest / MANIFEST).read_text()).get("files")
+    except (ValueError, AttributeError):
+        files = None
+    problem = files_problem(files)
+    if problem:
+        raise ArtifactCorruptError(f"{dest / MANIFEST} {problem}")
+    paths = {name: inside(dest, name) for name in files}  # every name checked before the first file is read
     problems = []
-    for name, entry in sorted(json.loads((dest / MANIFEST).read_text())["files"].items()):
-        path = dest.joinpath(*name.split("/"))
+    for name, entry in sorted(files.items()):
+        path = paths[name]
         if not path.is_file():
             problems.append(f"missing file '{name}'")
         elif path.stat().st_size != entry["size"]:

@@ -19,7 +19,7 @@ from boto3.s3.transfer import TransferConfig
 from botocore.config import Config
 from botocore.response import StreamingBody
 
-from storage.atomic import atomic_path
+from storage.atomic import atomic_path, temp_name
 from storage.errors import (
     BucketNotFoundError,
     CredentialsError,
@@ -30,7 +30,7 @@ from storage.errors import (
     StorageError,
 )
 from storage.keys import MAX_KEY_BYTES, validate_key, validate_prefix
-from storage.store import ObjectStore
+from storage.store import ObjectStore, validate_endpoint_url
 
 MIB = 1 << 20
 MIN_PART_BYTES = 5 * MIB  # S3's smallest multipart part (all but the last)
@@ -79,6 +79,8 @@ class S3Store(ObjectStore):
             raise StorageError("S3 max_attempts must be >= 1 and the timeouts > 0 s")
         if multipart_chunksize_bytes < MIN_PART_BYTES or multipart_threshold_bytes < 1:
             raise StorageError(f"S3 multipart_chunksize_bytes must be >= {MIN_PART_BYTES} (S3's smallest part)")
+        if endpoint_url is not None:
+            validate_endpoint_url(endpoint_url)
         self._bucket = bucket
         self._prefix = validate_prefix(prefix)
         self._secret = aws_secret_access_key
@@ -95,7 +97,10 @@ class S3Store(ObjectStore):
             aws_secret_access_key=aws_secret_access_key,
             region_name=region,
         )
-        self._client = session.client("s3", endpoint_url=endpoint_url, config=config)
+        try:
+            self._client = session.client("s3", endpoint_url=endpoint_url, config=config)
+        except ValueError as exc:  # e.g. a malformed AWS_ENDPOINT_URL_S3 in the environment
+            raise StorageError(f"cannot open S3 bucket '{bucket}': {self._one_line(str(exc))}") from None
         self._endpoint = endpoint_url or self._client.meta.endpoint_url
         self._transfer = TransferConfig(
             multipart_threshold=multipart_threshold_bytes,
@@ -123,13 +128,29 @@ class S3Store(ObjectStore):
     def endpoint_url(self) -> str:
         return self._endpoint
 
-    def check(self) -> None:
-        """Verify with one cheap request (HEAD bucket) that the endpoint answers, the keys work, the bucket exists."""
+    def check(self, *, write: bool = False) -> None:
+        """Verify with one cheap request (HEAD bucket) that the endpoint answers, the keys work, the bucket exists;
+        with `write`, also that the key may write under the prefix: a probe object is put there and removed (it has
+        a temporary name, so listings skip it even if a key that may write but not delete leaves it behind)."""
         try:
             self._client.head_bucket(Bucket=self._bucket)
         except _BOTO_ERRORS as exc:
             raise self._translate(exc, None) from exc
         self._bucket_ok = True
+        if not write:
+            return
+        probe = self._full(temp_name())
+        try:
+            self._client.put_object(Bucket=self._bucket, Key=probe, Body=b"")
+            self._client.delete_object(Bucket=self._bucket, Key=probe)
+        except _BOTO_ERRORS as exc:
+            error = self._translate(exc, None)
+            if isinstance(error, CredentialsError):
+                raise CredentialsError(
+                    f"S3 credentials for bucket '{self._bucket}' at {self._endpoint} may not write and delete under "
+                    f"{self.url} (a read-only key?): this command writes there"
+                ) from exc
+            raise error from exc
 
     def _put_bytes(self, key: str, data: bytes) -> None:
         full = self._full(key)

@@ -83,6 +83,11 @@ class ObjectStore(ABC):
             raise StorageError(f"refusing to delete every object in {self.url}: give a non-empty prefix")
         self._delete_prefix(folder)
 
+    @abstractmethod
+    def check(self, *, write: bool = False) -> None:
+        """Fail now, in one `StorageError` line, if the store cannot be read (or, with `write`, written): called
+        before any work so that a bad URL, key or permission is not found out by a stage halfway through."""
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.url!r})"
 
@@ -115,6 +120,22 @@ class ObjectStore(ABC):
 
     @abstractmethod
     def _delete_prefix(self, prefix: str) -> None: ...
+
+
+def validate_endpoint_url(url: str) -> str:
+    """`url` if it is an http(s)://host[:port][/path] endpoint, else `StorageError` naming what is accepted."""
+    from urllib.parse import urlsplit
+
+    try:
+        parts = urlsplit(url)
+        parts.port  # noqa: B018  (a bad port raises here)
+    except ValueError:
+        parts = None
+    if parts is None or parts.scheme not in ("http", "https") or not parts.hostname or "@" in parts.netloc:
+        shown = url if "@" not in url else "***"  # never echo credentials
+        raise StorageError(f"invalid S3 endpoint URL {shown!r}: expected http(s)://host[:port], e.g. "
+                           "http://127.0.0.1:8333")
+    return url
 
 
 def open_store(

@@ -29,6 +29,9 @@ from storage.s3 import S3Store
 
 ACCESS_KEY = "factory-test-access"
 SECRET_KEY = "factory-test-secret-0c9d8e7f"
+READ_ONLY_ACCESS_KEY = "factory-test-reader"
+READ_ONLY_SECRET_KEY = "factory-test-reader-secret-5a4b3c2d"
+"""A second identity that may read and list every bucket but not write: the key a stage must refuse up front."""
 BUCKET = "factory-test"
 REGION = "us-east-1"
 GRPC_OFFSET = 10000
@@ -38,7 +41,7 @@ STOP_DEADLINE_S = 15.0
 
 @dataclass(frozen=True)
 class S3Server:
-    """A running SeaweedFS S3 endpoint with one identity and one bucket."""
+    """A running SeaweedFS S3 endpoint with one bucket, a read-write identity and a read-only one."""
 
     endpoint_url: str
     access_key: str
@@ -200,7 +203,9 @@ def s3_server() -> Iterator[S3Server]:
     config_path = work / "s3.json"
     identity = {"name": "factory-test", "credentials": [{"accessKey": ACCESS_KEY, "secretKey": SECRET_KEY}]}
     identity["actions"] = ["Admin", "Read", "Write", "List", "Tagging"]
-    config_path.write_text(json.dumps({"identities": [identity]}))
+    reader = {"name": "factory-test-reader", "actions": ["Read", "List"],
+              "credentials": [{"accessKey": READ_ONLY_ACCESS_KEY, "secretKey": READ_ONLY_SECRET_KEY}]}
+    config_path.write_text(json.dumps({"identities": [identity, reader]}))
     proc: subprocess.Popen | None = None
     ports: list[int] = []
     try:
