@@ -12,10 +12,12 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from schemas.errors import ConfigError
 from storage.errors import StorageError
+from storage.paths import check_writable
 
 app = typer.Typer(
     help="Opt2VLA: a force-aware humanoid data factory for the Unitree G1.",
@@ -38,6 +40,21 @@ app.add_typer(dataset_app, name="dataset")
 app.add_typer(eval_app, name="eval")
 app.add_typer(bench_app, name="bench")
 console = Console(stderr=True, soft_wrap=True)
+DEBUG_ENV = "OPT2VLA_DEBUG"
+"""Set to 1 (or pass ``--debug``) to see the full traceback of an error instead of its one line."""
+
+
+@app.callback()
+def _global_options(
+    debug: Annotated[bool, typer.Option("--debug", help=f"show the full traceback of an error (or {DEBUG_ENV}=1)")]
+    = False,
+) -> None:
+    if debug:
+        os.environ[DEBUG_ENV] = "1"  # read by main(), and inherited by the flows' worker processes
+
+
+def _debugging() -> bool:
+    return os.environ.get(DEBUG_ENV, "").strip().lower() in ("1", "true", "yes", "on")
 
 
 class View(StrEnum):
@@ -114,6 +131,7 @@ def scene_render(
     box_mass_kg: Annotated[float | None, typer.Option(help="box mass (kg), shelf_push and box_pickup")] = None,
 ) -> None:
     """Render a skill scene with the robot at its default standing pose."""
+    check_writable(out, folder=False, what="the PNG")
     path = render_scene(skill, out, appearance, seed, view, table_height_m, box_mass_kg)
     console.print(f"wrote {path}")
 
@@ -164,21 +182,62 @@ DEFAULT_STORE = ".factory/store"
 PREFECT_HOME = Path(".factory/prefect")
 
 
-def _open_checked_store(url: str, endpoint: str | None):
-    """Open the store and, for S3, check that it answers, so a bad URL or key fails in one line before any work."""
+def _open_checked_store(url: str, endpoint: str | None, *, write: bool = False):
+    """Open the store and check that it answers (and, with `write`, that it may be written: the stages write), so a
+    bad URL, key or permission fails in one line before any work."""
     from storage import open_store
+    from storage.store import validate_endpoint_url
 
-    if endpoint:
-        os.environ["AWS_ENDPOINT_URL_S3"] = endpoint  # inherited by the flow's worker processes
+    if endpoint is not None:
+        os.environ["AWS_ENDPOINT_URL_S3"] = validate_endpoint_url(endpoint)  # inherited by the worker processes
     store = open_store(url, s3_endpoint_url=endpoint)
-    if hasattr(store, "check"):
-        store.check()
+    store.check(write=write)
     return store
+
+
+def traceback_free_formatter(**kwargs):
+    """Prefect's console log formatter without tracebacks: a failed task or flow still logs its one-line message, and
+    main() ends the run with one error line (``--debug`` keeps Prefect's own formatter)."""
+    import logging
+
+    from prefect.logging.formatters import PrefectFormatter
+
+    class TracebackFree(PrefectFormatter):
+        def format(self, record: logging.LogRecord) -> str:
+            saved = record.exc_info, record.exc_text, record.stack_info
+            record.exc_info, record.exc_text, record.stack_info = None, None, None
+            try:
+                return super().format(record)
+            finally:  # the other handlers (the API's, for the UI) still get the traceback
+                record.exc_info, record.exc_text, record.stack_info = saved
+
+    return TracebackFree(**kwargs)
+
+
+def _quiet_prefect_tracebacks() -> None:
+    """Unless debugging (or the user has a logging config), give Prefect, before it is imported here and in the
+    worker processes that inherit the environment, a copy of its logging config whose console formatter is
+    `traceback_free_formatter`."""
+    import importlib.util
+
+    if _debugging() or "PREFECT_LOGGING_SETTINGS_PATH" in os.environ:
+        return
+    spec = importlib.util.find_spec("prefect")  # finds the package without importing it
+    default = Path(next(iter(spec.submodule_search_locations or []))) / "logging" / "logging.yml"
+    original = "(): prefect.logging.formatters.PrefectFormatter"
+    text = default.read_text()
+    if original not in text:
+        return  # another Prefect layout: keep its logging as it is
+    PREFECT_HOME.mkdir(parents=True, exist_ok=True)
+    path = PREFECT_HOME / "logging.yml"
+    path.write_text(text.replace(original, "(): opt2vla.cli.traceback_free_formatter"))
+    os.environ["PREFECT_LOGGING_SETTINGS_PATH"] = str(path.absolute())
 
 
 def _run_flow(call):
     """Run a flow against a Prefect server (the user's PREFECT_API_URL, or a local one started for the run)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    _quiet_prefect_tracebacks()
     from flows.server import prefect_server
 
     with prefect_server(PREFECT_HOME):
@@ -196,7 +255,7 @@ def factory(
     from schemas.presets import get_preset
 
     get_preset(preset)
-    url = _open_checked_store(store, s3_endpoint_url).url
+    url = _open_checked_store(store, s3_endpoint_url, write=True).url
 
     def call():
         from flows.factory import FactoryParams, factory
@@ -228,7 +287,7 @@ def _checked_stage_inputs(
     for name in skills:
         get_skill(name)
     get_preset(preset)
-    return skills, _open_checked_store(store, endpoint).url
+    return skills, _open_checked_store(store, endpoint, write=True).url
 
 
 def _print_refs(refs: dict) -> None:
@@ -315,6 +374,10 @@ def stage_release(
     version: Annotated[str | None, typer.Option(help="version to publish; default: the next vN")] = None,
 ) -> None:
     """Publish the preset's rollouts as a versioned dataset release (rollouts recorded first if missing)."""
+    from storage.releases import check_name
+
+    if version is not None:
+        check_name("version", version)
     skills, url = _checked_stage_inputs(skill, preset, store, s3_endpoint_url)
 
     def call():
@@ -410,16 +473,10 @@ def dataset_pull(
 
     chosen = [f.value for f in format or [PullFormat.all]]
     formats = list(FORMATS) if "all" in chosen else chosen
+    check_writable(to, folder=True, what="to the destination folder")
     st = _open_checked_store(store, s3_endpoint_url)
     record = resolve_release(st, release)
     total = sum(e["size"] for e in selected_files(release_manifest(st, record), formats).values())
-    try:
-        to.mkdir(parents=True, exist_ok=True)
-        probe = to / ".opt2vla-write-probe"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise ConfigError(f"cannot write to {to}: {exc.strerror}") from None
     with Progress(TextColumn("{task.description}"), BarColumn(), DownloadColumn(), console=console) as progress:
         bar = progress.add_task(f"{record['name']}@{record['version']}", total=total)
         counts = pull_release(st, record, to, formats, on_file=lambda name, size: progress.advance(bar, size))
@@ -487,22 +544,21 @@ def eval_forces(
     from tasks.force_evaluation import evaluate_preset
 
     variants = _checked_variants(variant)
+    out_dir = check_writable(out or Path("results") / f"eval-{preset}", folder=True, what="the output folder")
     skills, url = _checked_stage_inputs(skill, preset, store, s3_endpoint_url)
-    out_dir = out or Path("results") / f"eval-{preset}"
     command = "opt2vla " + " ".join(sys.argv[1:])
     evaluate_preset(preset, url, skills, variants, out_dir, seed=seed, command=command)
     print((out_dir / "force_tracking.md").read_text())
     console.print(f"written to {out_dir}/: force_tracking.json, force_tracking.md, figures, provenance.json")
 
 
-def _resolve(store, stage: str, digest: str) -> dict:
-    from storage import list_artifacts
+def _resolve(stage: str, digest: str, store: str, endpoint: str | None):
+    """(store, manifest) of the one artifact of `stage` whose digest starts with `digest` (checked first)."""
+    from storage.artifacts import check_digest_prefix, resolve_artifact
 
-    matches = [m for m in list_artifacts(store, stage) if m["digest"].startswith(digest)]
-    if len(matches) != 1:
-        found = "no" if not matches else f"{len(matches)}"
-        raise ConfigError(f"{found} artifact of stage {stage!r} matches digest {digest!r} in {store.url}")
-    return matches[0]
+    check_digest_prefix(digest)
+    opened = _open_checked_store(store, endpoint)
+    return opened, resolve_artifact(opened, stage, digest)
 
 
 @artifacts_app.command("list")
@@ -536,7 +592,24 @@ def artifacts_show(
     s3_endpoint_url: EndpointOption = None,
 ) -> None:
     """Print an artifact's manifest (config, seed, code version, upstream digests, files, summary)."""
-    print(json.dumps(_resolve(_open_checked_store(store, s3_endpoint_url), stage, digest), indent=2))
+    print(json.dumps(_resolve(stage, digest, store, s3_endpoint_url)[1], indent=2))
+
+
+@artifacts_app.command("fetch")
+def artifacts_fetch(
+    stage: StageArgument,
+    digest: DigestArgument,
+    to: Annotated[Path, typer.Option("--to", help="destination folder")],
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """Download an artifact's files and manifest into a folder, each file checked against its sha256 first."""
+    from storage import fetch_artifact
+
+    check_writable(to, folder=True, what="to the destination folder")
+    opened, manifest = _resolve(stage, digest, store, s3_endpoint_url)
+    fetch_artifact(opened, stage, manifest["digest"], to)
+    console.print(f"{stage}/{manifest['digest'][:12]} in {to}: {len(manifest['files'])} files verified")
 
 
 @artifacts_app.command("verify")
@@ -549,8 +622,7 @@ def artifacts_verify(
     """Recompute every file's size and sha256 against the manifest; exit 1 naming each problem."""
     from storage import verify_artifact
 
-    opened = _open_checked_store(store, s3_endpoint_url)
-    manifest = _resolve(opened, stage, digest)
+    opened, manifest = _resolve(stage, digest, store, s3_endpoint_url)
     problems = verify_artifact(opened, stage, manifest["digest"])
     for problem in problems:
         console.print(f"[red]corrupt:[/] {problem}", highlight=False)
@@ -573,7 +645,7 @@ def serve(
     from flows.server import prefect_server
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    url = _open_checked_store(store, None).url
+    url = _open_checked_store(store, None, write=True).url
     with prefect_server(PREFECT_HOME, port=port, host=host) as api:
         console.print(f"Prefect UI: {api.removesuffix('/api')}   (Ctrl-C stops the server)")
         serve_all(None if schedule == "off" else schedule, preset, url)
@@ -679,11 +751,19 @@ def bench_factory(
 
 
 def main() -> None:
+    """Run the CLI; any error (bad input, a store that refuses, a failed stage) ends in one line naming it and a
+    non-zero exit: 2 for bad input and storage or file problems, 1 for anything else. ``--debug`` /
+    ``OPT2VLA_DEBUG=1`` show the traceback instead."""
     try:
         app()
-    except (ConfigError, StorageError, FileNotFoundError, PermissionError, IsADirectoryError) as exc:
-        console.print(f"[bold red]error:[/] {exc}", highlight=False)
-        sys.exit(2)
+    except Exception as exc:
+        if _debugging():
+            raise
+        expected = isinstance(exc, ConfigError | StorageError | OSError)
+        message = " ".join(str(exc).split()) or repr(exc)
+        shown = message if expected else f"{type(exc).__name__}: {message}"
+        console.print(f"[bold red]error:[/] {escape(shown)}", highlight=False)
+        sys.exit(2 if expected else 1)
 
 
 if __name__ == "__main__":

@@ -30,13 +30,29 @@ from opt2vla.skills import shelf_push
 
 ARM_JOINTS = {side: np.array([g1.JOINT_NAMES.index(j) for j in g1.ARM_JOINT_NAMES if j.startswith(side)])
               for side in g1.HANDS}
-CONTACT_NORMALS: dict[str, dict[int, tuple[float, float, float]]] = {
-    "wipe": {1: (0.0, 0.0, 1.0)},
-    "shelf_push": {1: (0.0, 1.0, 0.0)},
-    "box_pickup": {0: (0.0, 1.0, 0.0), 1: (0.0, -1.0, 0.0)},
+
+
+@dataclass(frozen=True)
+class HandContactFace:
+    """Where a hand touches: the surface's outward normal (world frame; the direction of the force the surface
+    exerts on the hand, the TO plans' ``HandContact.axis``) and which face of the hand touches it."""
+
+    normal: tuple[float, float, float]
+    face: str = "palm"  # or "back" (the shelf push)
+
+    @property
+    def palm_axis(self) -> np.ndarray:
+        """Where the palm site's +z (the outward palm normal) points when the face lies flat on the surface."""
+        n = np.asarray(self.normal, dtype=float)
+        return -n if self.face == "palm" else n
+
+
+CONTACT_FACES: dict[str, dict[int, HandContactFace]] = {
+    "wipe": {1: HandContactFace((0.0, 0.0, 1.0))},
+    "shelf_push": {1: HandContactFace((0.0, 1.0, 0.0), face="back")},
+    "box_pickup": {0: HandContactFace((0.0, 1.0, 0.0)), 1: HandContactFace((0.0, -1.0, 0.0))},
 }
-"""Per skill and hand (0 left, 1 right): the surface's outward normal at the hand's contact (world frame), the
-direction of the force the surface exerts on the hand (the TO plans' ``HandContact.axis``)."""
+"""Per skill and hand (0 left, 1 right)."""
 WALL_CONTACT_GAP_M = 0.002
 
 
@@ -62,7 +78,7 @@ class PrivilegedTeacher:
         self.skill, self.model, self.num_envs = skill, model, num_envs
         self.kp = np.asarray(kp, dtype=float)
         self.force_loop, self.torque_feedforward, self.gains = force_loop, torque_feedforward, gains
-        self.normals = {h: np.asarray(n) for h, n in CONTACT_NORMALS[skill].items()}
+        self.faces = CONTACT_FACES[skill]
         self._data = mujoco.MjData(model)
         self._sites = [model.site(s).id for s in ("left_palm", "right_palm")]
         self._dofs = [6 + ARM_JOINTS[side] for side in g1.HANDS]
@@ -85,12 +101,17 @@ class PrivilegedTeacher:
             (pos, rot), jacobians = self._site_frames(robot_qpos[e]), self._jacobians()
             for h in (0, 1):
                 error = ref.ee_pos[e, h] - pos[h]
-                normal = self.normals.get(h)
+                face = self.faces.get(h)
+                normal = None if face is None else np.asarray(face.normal)
                 if regulated[e, h]:
                     error = error - (error @ normal) * normal
                 self._position_integral[e, h] = np.clip(self._position_integral[e, h] + error * dt,
                                                         -g.position_integral_limit_m, g.position_integral_limit_m)
                 rot_error = 0.5 * np.cross(rot[h].T, ref_rot[h].T).sum(axis=0)
+                if face is not None and ref.hand_in_contact[e, h]:
+                    # lie flat on the surface (a full contact patch resists the object's pivoting); the rotation
+                    # about the normal follows the reference
+                    rot_error = (rot_error @ normal) * normal + np.cross(rot[h][:, 2], face.palm_axis)
                 dx = np.concatenate([g.position * error + g.position_integral_per_s * self._position_integral[e, h],
                                      g.orientation * rot_error])
                 jac = jacobians[h]
@@ -130,7 +151,7 @@ def force_regulated(skill: str, hand_in_contact: np.ndarray, object_qpos: np.nda
     only once the box touches the right wall."""
     regulated = np.asarray(hand_in_contact, dtype=bool).copy()
     contact_hands = np.zeros(2, dtype=bool)
-    contact_hands[list(CONTACT_NORMALS[skill])] = True
+    contact_hands[list(CONTACT_FACES[skill])] = True
     regulated &= contact_hands
     if skill == "shelf_push":
         gap = shelf_push.wall_gap_m(object_qpos[:, 0:3], object_qpos[:, 3:7])

@@ -32,6 +32,16 @@ CHEST_CAMERA = "chest_camera"
 CHEST_CAMERA_RESOLUTION = (320, 240)
 PALM_CONTACT_SLOTS = 10
 HOME_KEYFRAME = "home"
+HAND_PAD_FRICTION = 1.5
+"""Sliding friction of the hand pads: soft rubber on cardboard or wood (rubber grip pads are rated ~1-2, above
+the TO's conservative palm assumption of 1.0). Below it, the lightest grips of the paper's per-mass ranges
+(0.5 kg at 3 N, 1 kg at 5 N per hand) slip."""
+HAND_PAD_TORSIONAL_FRICTION_M = 0.03
+"""Torsional friction (condim 6): about the radius of a pad pressed flat (m). Resists the box pivoting about the
+grip axis when the palms hold it off its centre of mass."""
+CONTACT_IMPRATIO = 10.0
+"""Elliptic friction cones with a frictional-to-normal impedance ratio of 10 (MuJoCo's advice for grasping):
+with the default soft pyramidal cones a lifted box creeps down the palms."""
 ROBOT_COLLISION_BIT = 1
 HAND_COLLISION_BIT = 2
 SCENE_COLLISION_BITS = ROBOT_COLLISION_BIT | HAND_COLLISION_BIT
@@ -98,8 +108,8 @@ def _add_hand_collider_and_palm_site(spec: mujoco.MjSpec, side: str) -> None:
         pos=center,
         size=half,
         group=3,
-        friction=[1.0, 0.005, 0.0001],
-        condim=3,
+        friction=[HAND_PAD_FRICTION, HAND_PAD_TORSIONAL_FRICTION_M, 0.0001],
+        condim=6,
         density=0,  # the hand's mass is already in the body's explicit inertial
         contype=HAND_COLLISION_BIT,
         conaffinity=HAND_COLLISION_BIT,
@@ -185,6 +195,8 @@ def build_robot_spec() -> mujoco.MjSpec:
     spec.meshdir = str(asset_dir().joinpath("assets"))
     spec.modelname = "g1_29dof_opt2vla"
     spec.option.timestep = PHYSICS_TIMESTEP_S
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = CONTACT_IMPRATIO
     spec.joint("floating_base_joint").name = g1.ROOT_JOINT
     names = tuple(j.name for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_HINGE)
     if names != g1.JOINT_NAMES:

@@ -20,6 +20,8 @@ WALL_HALF_THICKNESS_M = 0.015
 WALL_HALF_HEIGHT_M = 0.20
 BOX_HALF_M = np.array([0.06, 0.06, 0.06])
 BOX_NOMINAL_XY_M = np.array([0.36, -0.04])
+BOX_FRICTION = 0.8
+"""The box on the board and on the back of the hand (the box has contact priority: its friction governs both)."""
 GAP_BAND_M = (-0.005, 0.00001)
 SHELF_GEOMS = ("shelf_board", "shelf_right_wall", "shelf_left_wall", "shelf_back_wall", "shelf_top", "shelf_base")
 
@@ -59,7 +61,8 @@ class ShelfPush(Skill):
         box.add_freejoint(name="shelf_box_joint")
         box.add_geom(
             name="shelf_box_geom", type=mujoco.mjtGeom.mjGEOM_BOX, size=BOX_HALF_M, mass=0.5,
-            contype=SCENE_CONTYPE, conaffinity=SCENE_CONTYPE, friction=[0.5, 0.005, 0.0001],
+            contype=SCENE_CONTYPE, conaffinity=SCENE_CONTYPE, friction=[BOX_FRICTION, 0.005, 0.0001],
+            priority=1,  # its friction governs both its contacts: the board and the back of the hand
         )
 
     def apply(self, params: ShelfPushParams, field: FieldAccess) -> None:

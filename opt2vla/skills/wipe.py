@@ -16,6 +16,11 @@ TABLE_TOP_HALF_M = (0.30, 0.45, 0.02)
 MIN_STROKE_M = 0.05
 MAX_STROKE_ANGLE_DEG = 30.0
 REVERSAL_HYSTERESIS_M = 0.01
+WIPING_FRICTION = 0.01
+"""The wiping hand is modelled as a cloth pad gliding on a smooth tabletop, as robosuite's Wipe task gives its
+wiping tool soft pads on a near-frictionless table (mu = 1e-5). At rubber-on-table friction (0.1-1) the 200 Hz
+set-point controllers stick and slip: the palm loses contact, strokes split into 1-2 cm pieces (measured with
+the teacher at mu = 0.1 and 0.3, README)."""
 
 
 class Wipe(Skill):
@@ -25,6 +30,9 @@ class Wipe(Skill):
 
     def add_objects(self, spec: mujoco.MjSpec) -> None:
         add_table(spec, TABLE_X_M, NOMINAL_WIPE_TABLE_HEIGHT_M, TABLE_TOP_HALF_M)
+        top = spec.geom("table_top")
+        top.priority = 1  # its friction, not the hand pad's, governs the wiping contact
+        top.friction = [WIPING_FRICTION, 0.005, 0.0001]
 
     def apply(self, params: WipeParams, field: FieldAccess) -> None:
         self.set_material(field, TABLE_GEOMS, WIPE_APPEARANCES[params.appearance])

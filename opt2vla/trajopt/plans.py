@@ -36,7 +36,7 @@ WIPE_STROKE_PERIOD_S = 1.2
 WIPE_STROKES = 2
 WIPE_CENTER_XY_M = np.array([0.40, -0.16])
 PICKUP_LIFT_M = 0.10
-SHELF_BOX_FRICTION = 0.8
+SHELF_BOX_FRICTION = shelf_push.BOX_FRICTION
 SHELF_HAND_CLEARANCE_M = 0.09  # hand half-width (5.3 cm) plus margin above the box top
 
 
