@@ -8,6 +8,7 @@ from pathlib import Path
 
 import torch
 
+from opt2vla.control.rollout import policy_actor, replay_actor, teacher_actor
 from opt2vla.evaluation.force_tracking import evaluate_force_tracking
 from opt2vla.evaluation.report import force_tracking_table, plot_force_distributions, plot_pickup_fits, table_markdown
 from schemas.control import Variant
@@ -20,7 +21,8 @@ from tasks.to_generation import existing_library, load_library
 
 def evaluate_preset(preset_name: str, store_url: str, skills: list[str], variants: list[Variant], out_dir: Path,
                     seed: int = 0, command: str = "") -> dict:
-    """Evaluate every (skill, variant) controller of the preset over its whole library (every force level); write
+    """Evaluate, per skill, the open-loop TO replay, the privileged teacher and every (skill, variant) controller of
+    the preset over its whole library (every force level): force tracking and task success; write
     ``force_tracking.json`` (Table I), ``force_tracking.md``, ``force_tracking_episodes.json``, the figures and
     ``provenance.json`` (command, preset, seed, digests) into ``out_dir``. Controllers must exist already."""
     preset = get_preset(preset_name)
@@ -35,6 +37,9 @@ def evaluate_preset(preset_name: str, store_url: str, skills: list[str], variant
                                   f"run `opt2vla stage to --skill {skill} --preset {preset_name}` first")
             library = load_library(library_ref)
             digests[skill] = {"to_generation": library_ref.digest}
+            for name, act in (("replay", replay_actor), ("teacher", teacher_actor)):
+                results.setdefault(skill, {})[name] = evaluate_force_tracking(
+                    skill, Variant.FCT, library, act, controller=name, seed=seed, targets=None)
             for variant in variants:
                 ref = existing_controller(skill, variant, preset.fct_training, library_ref, store_url)
                 if ref is None:
@@ -45,7 +50,7 @@ def evaluate_preset(preset_name: str, store_url: str, skills: list[str], variant
                 store.get_file(f"{ref.key_prefix}policy.pt", policy_path)
                 policy = torch.jit.load(str(policy_path))
                 results.setdefault(skill, {})[variant.value] = evaluate_force_tracking(
-                    skill, variant, library, policy, seed=seed, targets=None)
+                    skill, variant, library, policy_actor(policy), seed=seed, targets=None)
                 digests[skill][variant.value] = ref.digest
     out_dir.mkdir(parents=True, exist_ok=True)
     table = force_tracking_table(results)

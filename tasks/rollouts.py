@@ -12,6 +12,7 @@ from pathlib import Path
 import torch
 from prefect import task
 
+from opt2vla.control.rollout import policy_actor
 from opt2vla.provenance import ROLLOUT_PACKAGES, code_version
 from opt2vla.rollouts.recorder import EpisodeSpec
 from opt2vla.rollouts.shard import record_shard
@@ -62,7 +63,7 @@ def record_rollout_shard(skill: str, shard: int, specs: list[EpisodeSpec], confi
         store.get_file(f"{controller.key_prefix}policy.pt", folder / "inputs" / "policy.pt")
         references = load_library(library)
         policy = torch.jit.load(str(folder / "inputs" / "policy.pt"))
-        summaries = record_shard(skill, shard, specs, references, policy, config.simulations_per_batch,
+        summaries = record_shard(skill, shard, specs, references, policy_actor(policy), config.simulations_per_batch,
                                  config.seed, folder / "shard",
                                  metadata={"controller": controller.digest, "library": library.digest})
         with write_artifact(store, stage=STAGE, code_version=code_version(*ROLLOUT_PACKAGES),

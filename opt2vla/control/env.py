@@ -21,8 +21,8 @@ from opt2vla.control.history import History
 from opt2vla.control.observations import HISTORY, group_terms
 from opt2vla.control.randomization import observation_noise, sample_episode
 from opt2vla.control.references import ReferenceLibrary, ReferenceSample
-from opt2vla.control.teacher import PrivilegedTeacher
 from opt2vla.control.rewards import RewardInputs, rewards
+from opt2vla.control.teacher import PrivilegedTeacher
 from opt2vla.geometry import orientation_error, quat_to_matrix
 from opt2vla.robot import g1_constants as g1
 from opt2vla.sim.batched import CONTROL_DT_S, N_ROBOT_QPOS, NO_RESET_NOISE, BatchedSim, Sensing
@@ -68,7 +68,8 @@ class ForceTrackingEnv(VecEnv):
         parameters that replace the library scene's (e.g. the appearance of a recorded episode)."""
         self.cfg = config or ControlEnvConfig()
         self.variant = Variant(variant)
-        self.library = library
+        self.skill, self.library = skill, library
+        self.fixed_trajectories = None if trajectories is None else np.asarray(trajectories, dtype=int)
         self.num_envs, self.num_actions, self.device = num_envs, N_JOINTS, "cpu"
         keys = [json.dumps(s, sort_keys=True) for s in library.scenes]
         scenes = list(dict.fromkeys(keys))
@@ -214,6 +215,7 @@ class ForceTrackingEnv(VecEnv):
                   | {"/termination/fell": float(fell.mean()), "/termination/lost_reference": float(lost.mean()),
                      "/tracking/contact_force_error_n": float(force_error.mean()) if force_error.size else 0.0}}
         self.last_sensing, self.last_reference = s, ref
+        self.last_object_qpos = self.sim.qpos()[:, N_ROBOT_QPOS:]  # the scene's free bodies, before any reset
         if done.any():
             self._reset(np.flatnonzero(done))
             s, ref = self.sim.sense(), self.current_references()

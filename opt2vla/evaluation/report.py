@@ -18,8 +18,8 @@ SKILL_TITLES = {"wipe": "Surface wiping", "shelf_push": "Shelf pushing", "box_pi
 
 
 def force_tracking_table(results: dict[str, dict[str, dict]]) -> dict:
-    """``{skill: {variant: {"5"|"10"|"15"|"20"|"avg": {mae_n, std_n, episodes, fall_rate}}}}``; "avg" pools the
-    four target levels."""
+    """``{skill: {controller: {"5"|"10"|"15"|"20"|"avg": {mae_n, std_n, success_rate, fall_rate, episodes}}}}``
+    (controllers: ``replay``, ``teacher``, the variants); "avg" pools the four target levels."""
     table: dict = {}
     for skill, by_variant in results.items():
         for variant, result in by_variant.items():
@@ -27,9 +27,13 @@ def force_tracking_table(results: dict[str, dict[str, dict]]) -> dict:
             cells = {f"{f:g}": [e for e in at_targets if e["target_force_n"] == f] for f in TARGET_FORCES_N}
             cells["avg"] = at_targets
             table.setdefault(skill, {})[variant] = {
-                key: {k: summary[k] for k in ("mae_n", "std_n", "episodes", "fall_rate")}
+                key: {k: summary[k] for k in ("mae_n", "std_n", "success_rate", "fall_rate", "episodes")}
                 for key, summary in ((key, summarize(episodes)) for key, episodes in cells.items())}
     return table
+
+
+def _percent(value: float | None) -> str:
+    return "n/a" if value is None else f"{100 * value:.0f} %"
 
 
 def _cell(value: dict) -> str:
@@ -38,15 +42,18 @@ def _cell(value: dict) -> str:
 
 def table_markdown(table: dict) -> str:
     keys = [f"{f:g}" for f in TARGET_FORCES_N] + ["avg"]
-    lines = ["| Task | Variant | " + " | ".join(f"{k} N" if k != "avg" else "Avg." for k in keys)
-             + " | Falls | Paper FCT avg. |", "|---" * (len(keys) + 4) + "|"]
+    lines = ["| Task | Controller | " + " | ".join(f"{k} N" if k != "avg" else "Avg." for k in keys)
+             + " | Success | Falls | Paper FCT avg. |", "|---" * (len(keys) + 5) + "|"]
     for skill, by_variant in table.items():
         for variant, row in by_variant.items():
             paper = f"{PAPER_FCT_AVG_MAE_N[skill]:.1f}" if variant == "FCT" else ""
             lines.append(f"| {SKILL_TITLES[skill]} | {variant} | " + " | ".join(_cell(row[k]) for k in keys)
-                         + f" | {100 * row['avg']['fall_rate']:.0f} % | {paper} |")
+                         + f" | {_percent(row['avg']['success_rate'])} | {_percent(row['avg']['fall_rate'])}"
+                         + f" | {paper} |")
     note = ("MAE ± std of |measured − target| palm normal force in N over the sustained contact (pickup: the final "
-            "2 s of holding), pooled over time steps and episodes.")
+            "2 s of holding), pooled over time steps and episodes. Success and falls: over the same episodes "
+            "(the skill's appendix test). Controllers: `replay` = the TO command open loop, `teacher` = the "
+            "privileged feedback teacher, MO / FC / FCT = the deployable students.")
     return "\n".join(lines) + f"\n\n{note}\n"
 
 

@@ -11,7 +11,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tensordict import TensorDict
 
+from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.dataset.lerobot_writer import aggregate, write_episodes
 from opt2vla.rollouts.plan import plan_episodes, shards_of
@@ -19,7 +21,7 @@ from opt2vla.rollouts.recorder import EpisodeSpec, record_batch
 from opt2vla.rollouts.shard import LAYOUT, record_shard
 
 
-def _zero_policy(obs: torch.Tensor) -> torch.Tensor:
+def _zero_actor(env: ForceTrackingEnv, obs: TensorDict) -> torch.Tensor:
     """Shard throughput does not depend on the actions; the default pose keeps every episode to its full length."""
     return torch.zeros(len(obs), 29)
 
@@ -34,7 +36,7 @@ def _write_shard(args: tuple[Path, Path, str]) -> Path:
 def bench_write(library: ReferenceLibrary, skill: str, n_episodes: int = 8) -> dict:
     """Frames/s of our path (two shards written in parallel with streaming encoding, then LeRobot's aggregation)
     vs LeRobot's own add_frame/save_episode (PNG frames, encoded at save_episode) on the same recorded frames."""
-    [recorded] = record_batch(skill, library, _zero_policy, [EpisodeSpec(0, 0, 0)], seed=0)
+    [recorded] = record_batch(skill, library, _zero_actor, [EpisodeSpec(0, 0, 0)], seed=0)
     episodes = [(recorded.frames, recorded.prompt)] * n_episodes
     frames = n_episodes * len(recorded.frames["image"])
     with tempfile.TemporaryDirectory(prefix="bench_write_") as tmp:
@@ -65,7 +67,7 @@ def _shard_job(args: tuple[str, ReferenceLibrary, list[EpisodeSpec], int, Path])
     os.environ["OMP_NUM_THREADS"] = "1"
     torch.set_num_threads(1)
     start = time.perf_counter()
-    record_shard(skill, shard, specs, library, _zero_policy, len(specs), 0, out)
+    record_shard(skill, shard, specs, library, _zero_actor, len(specs), 0, out)
     return time.perf_counter() - start
 
 

@@ -11,31 +11,26 @@ from __future__ import annotations
 
 import io
 import json
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-import torch
 from PIL import Image
 
 from opt2vla.control.env import ForceTrackingEnv, in_base_frame
-from opt2vla.control.references import ReferenceLibrary
+from opt2vla.control.references import ReferenceLibrary, ReferenceSample
+from opt2vla.control.rollout import Actor, run_first_episodes
 from opt2vla.dataset.mcap_log import ControlLog
-from opt2vla.evaluation.force_tracking import EVALUATED_HANDS, EVALUATION_RANDOMIZATION, sustained_window
+from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.robot import g1_constants as g1
 from opt2vla.sim.batched import CONTROL_DT_S, BatchedSim, Sensing
 from opt2vla.sim.render import CameraRenderer
-from opt2vla.skills.box_pickup import box_pickup_success
-from opt2vla.skills.shelf_push import shelf_push_success
-from opt2vla.skills.wipe import wipe_success
+from opt2vla.skills.success import CONTACT_THRESHOLD_N, OBJECT_BODY
 from schemas.control import ControlEnvConfig, Variant
 from schemas.dataset import DATASET_FPS, band_of, prompt
 
 CONTROL_STEPS_PER_FRAME = int(round(1.0 / (DATASET_FPS * CONTROL_DT_S)))
-CONTACT_THRESHOLD_N = 0.5
 JPEG_QUALITY = 85
-BOX_BODY = {"box_pickup": "pickup_box", "shelf_push": "shelf_box"}
 
 
 @dataclass(frozen=True)
@@ -87,15 +82,6 @@ def _jpeg(image: np.ndarray) -> bytes:
     return out.getvalue()
 
 
-def _success(skill: str, scene: dict, sensing: dict[str, np.ndarray], box: np.ndarray) -> bool:
-    if skill == "box_pickup":
-        return box_pickup_success(box[:, :3], box[:, 3:], scene["table_height_m"])
-    if skill == "shelf_push":
-        return shelf_push_success(box[:, :3], box[:, 3:])
-    hand = EVALUATED_HANDS[skill][0]
-    return wipe_success(sensing["ee_pos"][:, hand, :2], sensing["palm_force"][:, hand] > CONTACT_THRESHOLD_N)
-
-
 class _SimulationViews:
     """Each simulation's model (fetched once: a batch model copy costs ~50 ms) and a reused data refreshed per step."""
 
@@ -107,57 +93,38 @@ class _SimulationViews:
         return self.models[env], self.sim.refresh_data(env, self.models[env], self.datas[env])
 
 
-def record_batch(skill: str, library: ReferenceLibrary, policy: Callable[[torch.Tensor], torch.Tensor],
-                 specs: list[EpisodeSpec], seed: int, metadata: dict | None = None) -> list[RecordedEpisode]:
-    """Run ``specs`` at once (one simulation each) with ``policy`` (the FCT actor) and record every episode."""
-    n = len(specs)
+def record_batch(skill: str, library: ReferenceLibrary, act: Actor, specs: list[EpisodeSpec], seed: int,
+                 metadata: dict | None = None) -> list[RecordedEpisode]:
+    """Run ``specs`` at once (one simulation each) with ``act`` in the loop (the FCT student, or the teacher) and
+    record every episode."""
     trajectories = np.array([s.trajectory for s in specs])
-    env = ForceTrackingEnv(skill, library, Variant.FCT, n, ControlEnvConfig(randomization=EVALUATION_RANDOMIZATION),
-                           seed=seed, n_workers=1, trajectories=trajectories,
-                           scene_overrides=[{"appearance": s.appearance} for s in specs])
+    env = ForceTrackingEnv(skill, library, Variant.FCT, len(specs),
+                           ControlEnvConfig(randomization=EVALUATION_RANDOMIZATION), seed=seed, n_workers=1,
+                           trajectories=trajectories, scene_overrides=[{"appearance": s.appearance} for s in specs])
     model = env.sim.model
     robot_root = model.body_rootid[model.body(g1.BASE_BODY).id]
     robot_bodies = np.flatnonzero(model.body_rootid == robot_root)
-    box_body = model.body(BOX_BODY[skill]).id if skill in BOX_BODY else None
-    hands = EVALUATED_HANDS[skill]
-    n_steps = int(np.ceil(library.duration_s(trajectories).max() / CONTROL_DT_S))
+    box_body = model.body(OBJECT_BODY[skill]).id if skill in OBJECT_BODY else None
     logs: list[dict[str, list]] = [dict() for _ in specs]
     frames: list[dict[str, list]] = [dict() for _ in specs]
     jpegs: list[list[tuple[float, bytes]]] = [[] for _ in specs]
-    errors: list[list[float]] = [[] for _ in specs]
-    measured: list[list[float]] = [[] for _ in specs]
-    alive = np.ones(n, dtype=bool)
-    fell = np.zeros(n, dtype=bool)
     camera = CameraRenderer(model)
     views = _SimulationViews(env.sim)
+    targets = library.target_force_n[trajectories]
+
+    def capture(step: int, s: Sensing, ref: ReferenceSample, alive: np.ndarray) -> None:
+        _capture(views, s, ref, step * CONTROL_DT_S, alive, robot_bodies, box_body,
+                 camera if step % CONTROL_STEPS_PER_FRAME == 0 else None, logs, frames, jpegs, targets)
+
     try:
-        obs = env.get_observations()
-        _capture(views, env.sim.sense(), env.current_references(), 0.0, alive, robot_bodies, box_body, camera, logs,
-                 frames, jpegs, library.target_force_n[trajectories])
-        for step in range(1, n_steps + 1):
-            with torch.inference_mode():
-                obs, _, done, extras = env.step(policy(obs["policy"]))
-            s, ref = env.last_sensing, env.last_reference
-            window = sustained_window(skill, ref, library, trajectories, step * CONTROL_DT_S, hands) & alive
-            for e in np.flatnonzero(window):
-                force = s.palm_force[e, hands]
-                errors[e].extend(np.abs(force - library.target_force_n[trajectories[e]]).tolist())
-                measured[e].extend(force.tolist())
-            record = alive.copy()
-            ended = done.numpy()
-            fell |= alive & ended & ~extras["time_outs"].numpy()
-            alive &= ~ended
-            _capture(views, s, ref, step * CONTROL_DT_S, record, robot_bodies, box_body,
-                     camera if step % CONTROL_STEPS_PER_FRAME == 0 else None, logs, frames, jpegs,
-                     library.target_force_n[trajectories])
-            if not alive.any():
-                break
+        capture(0, env.sim.sense(), env.current_references(), np.ones(len(specs), dtype=bool))
+        outcomes = run_first_episodes(env, act, after_step=capture)
     finally:
         camera.close()
         env.close()
     body_names = tuple(model.body(int(b)).name for b in robot_bodies)
     episodes = []
-    for e, spec in enumerate(specs):
+    for e, (spec, outcome) in enumerate(zip(specs, outcomes, strict=True)):
         log = {k: np.asarray(v) for k, v in logs[e].items()}
         scene = json.loads(json.dumps(library.scenes[spec.trajectory] | {"appearance": spec.appearance}))
         control = ControlLog(
@@ -166,11 +133,11 @@ def record_batch(skill: str, library: ReferenceLibrary, policy: Callable[[torch.
             force_ref=log["force_ref"], palm_force=log["palm_force"], body_names=body_names,
             body_pos=log["body_pos"], body_quat=log["body_quat"])
         episodes.append(RecordedEpisode(
-            spec=spec, skill=skill, target_force_n=float(library.target_force_n[spec.trajectory]), scene=scene,
-            seed=seed, frames={k: np.asarray(v) for k, v in frames[e].items()}, control=control, jpegs=jpegs[e],
-            fell=bool(fell[e]), success=_success(skill, scene, log, log.get("box", np.zeros((0, 7)))),
-            force_mae_n=float(np.mean(errors[e])) if errors[e] else None,
-            measured_force_n=float(np.mean(measured[e])) if measured[e] else None, metadata=dict(metadata or {})))
+            spec=spec, skill=skill, target_force_n=float(targets[e]), scene=scene, seed=seed,
+            frames={k: np.asarray(v) for k, v in frames[e].items()}, control=control, jpegs=jpegs[e],
+            fell=outcome.fell, success=outcome.success, force_mae_n=outcome.mae_n,
+            measured_force_n=float(np.mean(outcome.measured_n)) if outcome.measured_n else None,
+            metadata=dict(metadata or {})))
     return episodes
 
 

@@ -4,12 +4,11 @@ MCAP log per episode (``mcap/``) and the episodes' metadata (``episodes.json``).
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
-import torch
-
 from opt2vla.control.references import ReferenceLibrary
+from opt2vla.control.rollout import Actor
 from opt2vla.dataset.lerobot_writer import write_episodes
 from opt2vla.dataset.mcap_log import write_episode_mcap
 from opt2vla.robot import g1_constants as g1
@@ -29,7 +28,7 @@ def mcap_name(skill: str, episode: int) -> str:
 
 
 def record_shard(skill: str, shard: int, specs: list[EpisodeSpec], library: ReferenceLibrary,
-                 policy: Callable[[torch.Tensor], torch.Tensor], simulations_per_batch: int, seed: int, out: Path,
+                 act: Actor, simulations_per_batch: int, seed: int, out: Path,
                  metadata: dict | None = None) -> list[dict]:
     """Record ``specs`` into ``out`` (which must not hold a shard yet); returns the episodes' metadata rows."""
     summaries: list[dict] = []
@@ -38,7 +37,7 @@ def record_shard(skill: str, shard: int, specs: list[EpisodeSpec], library: Refe
     def episodes() -> Iterator[tuple[dict, str]]:
         for b in range(0, len(specs), simulations_per_batch):
             batch = specs[b: b + simulations_per_batch]
-            for ep in record_batch(skill, library, policy, batch, batch_seed(seed, shard, b), metadata=metadata):
+            for ep in record_batch(skill, library, act, batch, batch_seed(seed, shard, b), metadata=metadata):
                 write_episode_mcap(out / "mcap" / mcap_name(skill, ep.spec.index), ep.control, ep.jpegs,
                                    {k: json.dumps(v) for k, v in ep.summary().items()})
                 summaries.append(ep.summary())

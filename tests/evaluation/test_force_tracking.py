@@ -10,23 +10,25 @@ def test_force_tracking_scores_episodes_in_the_sustained_contact_window(library)
     """With a zero policy the robot follows its PD set-points at the default pose: it never reaches the box, so
     the measured force is zero and the MAE equals the target force (8 and 14 N are not evaluation targets; the
     test passes them explicitly)."""
-    result = evaluate_force_tracking("box_pickup", Variant.FC, library, lambda obs: torch.zeros(len(obs), 29),
+    result = evaluate_force_tracking("box_pickup", Variant.FC, library, lambda env, obs: torch.zeros(len(obs), 29),
                                      targets=(8.0, 14.0))
     episodes = sorted(result["records"], key=lambda e: e["target_force_n"])
     assert [e["target_force_n"] for e in episodes] == [8.0, 14.0] and result["scored_episodes"] == 2
     np.testing.assert_allclose([e["mae_n"] for e in episodes], [8.0, 14.0], atol=0.5)
     np.testing.assert_allclose([e["measured_mean_n"] for e in episodes], [0.0, 0.0], atol=0.5)
-    assert abs(result["mae_n"] - 11.0) < 0.5 and result["fall_rate"] == 0.0
+    assert abs(result["mae_n"] - 11.0) < 0.5 and result["fall_rate"] == 0.0 and result["success_rate"] == 0.0
+    assert result["controller"] == "FC" and not any(e["success"] for e in episodes)
 
 
 def test_the_summary_pools_samples_over_episodes():
     """Errors {1, 3} (2 samples) and {6} (1 sample): MAE 10/3, std of [1, 3, 6]; an unscored episode still counts
     for the fall rate."""
     episodes = [
-        {"mae_n": 2.0, "mean_sq_error_n2": 5.0, "samples": 2, "fell": False},
-        {"mae_n": 6.0, "mean_sq_error_n2": 36.0, "samples": 1, "fell": False},
-        {"mae_n": None, "mean_sq_error_n2": None, "samples": 0, "fell": True},
+        {"mae_n": 2.0, "mean_sq_error_n2": 5.0, "samples": 2, "fell": False, "success": True},
+        {"mae_n": 6.0, "mean_sq_error_n2": 36.0, "samples": 1, "fell": False, "success": False},
+        {"mae_n": None, "mean_sq_error_n2": None, "samples": 0, "fell": True, "success": False},
     ]
     summary = summarize(episodes)
     assert summary["mae_n"] == pytest.approx(10 / 3) and summary["std_n"] == pytest.approx(np.std([1, 3, 6]))
     assert summary["episodes"] == 3 and summary["scored_episodes"] == 2 and summary["fall_rate"] == pytest.approx(1 / 3)
+    assert summary["success_rate"] == pytest.approx(1 / 3)

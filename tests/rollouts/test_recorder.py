@@ -21,7 +21,7 @@ def test_the_plan_alternates_the_bands_present_and_is_a_function_of_its_seed(lib
 def test_a_recorded_batch_holds_consistent_frames_logs_and_metadata(library, tmp_path):
     """A zero policy keeps the default pose: the robot stands, never grips, and every stream has its rate."""
     specs = [EpisodeSpec(index=0, trajectory=0, appearance=1), EpisodeSpec(index=1, trajectory=1, appearance=4)]
-    episodes = record_batch("box_pickup", library, lambda obs: torch.zeros(len(obs), 29), specs, seed=0)
+    episodes = record_batch("box_pickup", library, lambda env, obs: torch.zeros(len(obs), 29), specs, seed=0)
     for ep, spec in zip(episodes, specs, strict=True):
         n_steps = len(ep.control.t_s)
         n_frames = len(ep.frames["image"])
