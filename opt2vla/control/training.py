@@ -54,21 +54,23 @@ class TrainingResult:
     imitation_mse: float | None = None
 
 
-def imitate_to_commands(runner: OnPolicyRunner, env: ForceTrackingEnv, settings: PPOSettings,
-                        generator: torch.Generator) -> tuple[list[float], list[float]]:
-    """Warm start by DAgger on the TO commands (``env.expert_action``): the first round executes the TO command
-    (with noise), later rounds the actor's own action, and every visited observation is labelled with the TO
-    command; the actor's mean is regressed on all of them after each round. Plain behaviour cloning fails here:
-    the action history makes "repeat the last action" a near-perfect fit that never follows the reference.
+def imitate_teacher(runner: OnPolicyRunner, env: ForceTrackingEnv, settings: PPOSettings,
+                    generator: torch.Generator) -> tuple[list[float], list[float]]:
+    """DAgger from the privileged feedback teacher (``env.teacher_action``, ``teacher.py``): the first round executes
+    the teacher's action (with noise), later rounds the student's own, and the teacher labels every visited state;
+    the actor's mean is regressed on all of them after each round. The teacher corrects a state off the reference
+    (the open-loop TO command does not, so a student imitating it inherits the open-loop failures). The variant
+    sets the teacher's loops: MO imitates it without its force loop and TO torque feedforward, FC with the force
+    loop only, FCT with both (the TO torque supervision). The student's inputs stay the deployable actor
+    observations (no TO joints, no contact force).
 
     After each round the actor runs one noiseless training episode, and the round whose actor tracked the reference
     contact force best is kept: the closed-loop force is very sensitive to small action errors, and more rounds do
-    not reliably lower it (bench pickup FCT: 2.1 N after one round, 4.1 N after three).
+    not reliably lower it.
 
-    Written by hand because rsl-rl's distillation expects a trained teacher network; here the teacher is the TO
-    itself. FCT imitates the command with the TO torques, MO and FC the TO joint positions (no torque supervision).
+    Written by hand because rsl-rl's distillation trains a student from a teacher *network* on the student's own
+    rollouts; here the teacher is a controller with its own state (the force integrators), called once per step.
     Returns, per round, the mean squared action error and the closed-loop contact-force error (N)."""
-    with_torque = env.variant == Variant.FCT
     actor = runner.alg.actor
     optimizer = torch.optim.Adam(actor.mlp.parameters(), lr=settings.imitation_learning_rate)
     observations: list[TensorDict] = []
@@ -77,16 +79,11 @@ def imitate_to_commands(runner: OnPolicyRunner, env: ForceTrackingEnv, settings:
     force_errors: list[float] = []
     best_state: dict | None = None
     for round_ in range(settings.imitation_rounds):
-        obs = env.reset_all()
         actor.eval()
-        with torch.inference_mode():
-            for _ in range(env.max_episode_length):
-                expert = torch.from_numpy(env.expert_action(with_torque)).float()
-                observations.append(obs.clone())
-                targets.append(expert)
-                executed = expert if round_ == 0 else actor(obs)
-                noise = settings.imitation_action_noise * torch.randn(expert.shape, generator=generator)
-                obs, *_ = env.step(executed + noise)
+        visited, labels = collect_dagger_round(env, None if round_ == 0 else actor, settings.imitation_action_noise,
+                                               generator)
+        observations.append(visited)
+        targets.append(labels)
         data, target = torch.cat(observations), torch.cat(targets)
         if round_ == 0:
             actor.update_normalization(data)
@@ -102,6 +99,22 @@ def imitate_to_commands(runner: OnPolicyRunner, env: ForceTrackingEnv, settings:
     actor.obs_normalization = False  # freeze the input statistics: PPO's rollouts must not shift what was imitated
     env.reset_all()
     return losses, force_errors
+
+
+def collect_dagger_round(env: ForceTrackingEnv, student: torch.nn.Module | None, action_noise: float,
+                         generator: torch.Generator) -> tuple[TensorDict, torch.Tensor]:
+    """One episode per env from a fresh reset, driven by ``student`` (``None``: the teacher) plus Gaussian action
+    noise; returns every visited observation and the teacher's action at it (its label)."""
+    obs = env.reset_all()
+    observations, labels = [], []
+    with torch.inference_mode():
+        for _ in range(env.max_episode_length):
+            label = torch.from_numpy(env.teacher_action()).float()  # once per step: the teacher has state
+            observations.append(obs.clone())
+            labels.append(label)
+            executed = label if student is None else student(obs)
+            obs, *_ = env.step(executed + action_noise * torch.randn(label.shape, generator=generator))
+    return torch.cat(observations), torch.cat(labels)
 
 
 def closed_loop_force_error(actor: torch.nn.Module, env: ForceTrackingEnv) -> float:
@@ -131,13 +144,21 @@ def _regress(actor: torch.nn.Module, optimizer: torch.optim.Optimizer, data: Ten
     return float(loss.detach())
 
 
+def learn(runner: OnPolicyRunner, iterations: int) -> None:
+    """``iterations`` PPO iterations, counted: rsl-rl's ``learn`` leaves ``current_learning_iteration`` at the last
+    iteration's index, so repeated calls would start at the same index and a checkpoint would record it."""
+    start = runner.current_learning_iteration
+    runner.learn(num_learning_iterations=iterations)
+    runner.current_learning_iteration = start + iterations
+
+
 def fit_critic(runner: OnPolicyRunner, iterations: int) -> None:
     """PPO iterations that move only the critic: the actor's parameters get no gradient, so Adam leaves them."""
     actor = runner.alg.actor
     for parameter in actor.parameters():
         parameter.requires_grad_(False)
     try:
-        runner.learn(num_learning_iterations=iterations)
+        learn(runner, iterations)
     finally:
         for parameter in actor.parameters():
             parameter.requires_grad_(True)
@@ -155,13 +176,13 @@ def train_controller(skill: str, variant: Variant, library: ReferenceLibrary, se
     try:
         runner = OnPolicyRunner(env, runner_config(settings), log_dir=None, device="cpu")
         if settings.imitation_rounds:
-            curves["imitation_action_mse"], curves["imitation_force_error_n"] = imitate_to_commands(
+            curves["imitation_action_mse"], curves["imitation_force_error_n"] = imitate_teacher(
                 runner, env, settings, torch.Generator().manual_seed(seed))
         if settings.critic_warmup_iterations:
             fit_critic(runner, settings.critic_warmup_iterations)
         for _ in range(settings.iterations):
             env.stats.clear()
-            runner.learn(num_learning_iterations=1)
+            learn(runner, 1)
             for key in PPO_CURVES:
                 curves[key].append(env.stats.mean(key))
         checkpoint = out_dir / "checkpoint.pt"

@@ -1,0 +1,110 @@
+"""The privileged teacher completes every skill under the evaluation protocol; grips hold and strokes keep contact
+with the contact model of the robot and scenes; DAgger labels are the teacher's actions on the student's states."""
+
+import numpy as np
+import pytest
+import torch
+
+from opt2vla.control.env import ForceTrackingEnv
+from opt2vla.control.references import ReferenceLibrary
+from opt2vla.control.rollout import run_first_episodes, sustained_window, teacher_actor
+from opt2vla.control.training import collect_dagger_round
+from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
+from opt2vla.geometry import box_corners
+from opt2vla.skills.box_pickup import BOX_HALF_M
+from opt2vla.trajopt.library import Case, solve_group, tables
+from schemas.control import ControlEnvConfig, Variant
+from schemas.skills import BoxPickupParams, ShelfPushParams, WipeParams
+from schemas.trajopt import TrajOptConfig
+
+EVALUATION = ControlEnvConfig(randomization=EVALUATION_RANDOMIZATION)
+
+
+def _library(cases: list[Case]) -> ReferenceLibrary:
+    knots, _ = tables(solve_group(cases, TrajOptConfig()))
+    return ReferenceLibrary(knots)
+
+
+@pytest.fixture(scope="module")
+def wipe_library() -> ReferenceLibrary:
+    return _library([Case("wipe", WipeParams(), f) for f in (5.0, 10.0, 20.0)])
+
+
+@pytest.fixture(scope="module")
+def lightest_grips() -> ReferenceLibrary:
+    """The lower end of the paper's per-mass grip ranges: 0.5 kg at 3 N, 1 kg at 5 N, 2 kg at 10 N per hand."""
+    return _library([Case("box_pickup", BoxPickupParams(box_mass_kg=m), f) for m, f in ((0.5, 3.0), (1.0, 5.0),
+                                                                                         (2.0, 10.0))])
+
+
+def _teacher_episodes(skill: str, library: ReferenceLibrary):
+    env = ForceTrackingEnv(skill, library, Variant.FCT, len(library), EVALUATION, seed=0,
+                           trajectories=np.arange(len(library)))
+    try:
+        return run_first_episodes(env, teacher_actor)
+    finally:
+        env.close()
+
+
+def test_the_teacher_pushes_the_box_into_the_wall_band_at_the_commanded_force():
+    library = _library([Case("shelf_push", ShelfPushParams(), 10.0)])
+    [outcome] = _teacher_episodes("shelf_push", library)
+    assert outcome.success and not outcome.fell and outcome.mae_n < 1.0
+
+
+def test_the_lightest_grips_lift_the_box_and_hold_it_for_two_seconds(lightest_grips):
+    """The box's lowest point stays >= 5 cm above the tabletop through the final 2 s of holding, at the commanded
+    grip (the force loop does not squeeze harder than asked)."""
+    for e, outcome in enumerate(_teacher_episodes("box_pickup", lightest_grips)):
+        pose = np.asarray(outcome.object_pose)
+        lowest = box_corners(pose[:, :3], pose[:, 3:], BOX_HALF_M)[..., 2].min(axis=-1)
+        hold = lowest[-int(2.0 / 0.005):] - lightest_grips.scenes[e]["table_height_m"]
+        assert outcome.success and not outcome.fell, lightest_grips.scenes[e]
+        assert hold.min() >= 0.05, (lightest_grips.scenes[e], hold.min())
+        assert outcome.mae_n < 0.5
+
+
+def test_a_pressed_stroke_keeps_contact_at_every_step_and_wipes_five_centimetres(wipe_library):
+    """At 5, 10 and 20 N the palm never loses the tabletop during the pressed strokes (no zero-force control
+    step) and one stroke of >= 5 cm passes the appendix test."""
+    env = ForceTrackingEnv("wipe", wipe_library, Variant.FCT, len(wipe_library), EVALUATION, seed=0,
+                           trajectories=np.arange(len(wipe_library)))
+    pressed_forces: list[list[float]] = [[] for _ in range(len(wipe_library))]
+
+    def after_step(step, sensing, ref, alive):
+        window = sustained_window("wipe", ref, wipe_library.target_force_n, wipe_library.duration_s(
+            np.arange(len(wipe_library))), step * 0.005) & alive
+        for e in np.flatnonzero(window):
+            pressed_forces[e].append(float(sensing.palm_force[e, 1]))
+
+    try:
+        outcomes = run_first_episodes(env, teacher_actor, after_step)
+    finally:
+        env.close()
+    for e, outcome in enumerate(outcomes):
+        assert outcome.success and not outcome.fell
+        assert len(pressed_forces[e]) > 400 and min(pressed_forces[e]) > 0.0
+        assert outcome.mae_n < 1.0
+
+
+def test_dagger_labels_are_the_teachers_actions_on_the_students_own_states(library):
+    """A student that outputs zeros drives the robot; every visited state is labelled by the teacher, which an
+    identical env driven by the same actions reproduces step by step, and the labels are not what was executed."""
+    def zero_student(obs):
+        return torch.zeros(obs.batch_size[0], 29)
+
+    env = ForceTrackingEnv("box_pickup", library, Variant.FCT, 2, EVALUATION, seed=0, trajectories=np.arange(2))
+    twin = ForceTrackingEnv("box_pickup", library, Variant.FCT, 2, EVALUATION, seed=0, trajectories=np.arange(2))
+    try:
+        visited, labels = collect_dagger_round(env, zero_student, 0.0, torch.Generator().manual_seed(0))
+        twin.reset_all()
+        expected = []
+        for _ in range(twin.max_episode_length):
+            expected.append(torch.from_numpy(twin.teacher_action()).float())
+            twin.step(torch.zeros(2, 29))
+    finally:
+        env.close()
+        twin.close()
+    torch.testing.assert_close(labels, torch.cat(expected))
+    assert len(visited) == len(labels) == 2 * env.max_episode_length
+    assert labels.abs().mean() > 0.1  # the teacher asks for the reach the zero student never makes
