@@ -18,7 +18,8 @@ HELP_COMMANDS = [[], ["scene"], ["scene", "render"], ["robot", "check"], ["bench
                  ["factory"], ["stage", "to"], ["stage", "fct"], ["artifacts", "list"], ["serve"], ["replay"],
                  ["bench", "to"], ["bench", "factory"], ["bench", "ppo"], ["bench", "write"], ["bench", "shards"],
                  ["stage", "rollouts"], ["stage", "release"], ["eval", "forces"], ["dataset", "list"],
-                 ["dataset", "info"], ["dataset", "pull"], ["dataset", "verify"], ["dataset", "diff"]]
+                 ["dataset", "info"], ["dataset", "pull"], ["dataset", "verify"], ["dataset", "diff"],
+                 ["artifacts", "fetch"]]
 
 
 @pytest.mark.parametrize("command", HELP_COMMANDS)
