@@ -6,7 +6,7 @@ inherits the open-loop failures (strokes that stick, pushes that stop short, gri
 top of the TO set-points and the TO torque feedforward (``u / kp``, which a PD at the reference turns back into
 ``u``), two feedback loops that act through the arm joints' PD set-points:
 
-* task-space tracking of each palm (position and orientation; an integral only where a push moves an object),
+* task-space tracking of each palm (position and orientation; an integral where no force loop acts),
   mapped to joint offsets by damped least squares on the 6x7 arm Jacobian;
 * a force loop along each contact normal (PI on the measured palm force, with anti-windup), mapped by the arm's PD
   compliance: a hand force ``F`` needs joint torques ``J^T F``, i.e. set-point offsets ``J^T F / kp``. Where the
@@ -61,8 +61,8 @@ class TeacherGains:
     """Feedback gains (per control step of 5 ms unless a unit says otherwise)."""
 
     position: float = 1.0  # fraction of the palm position error corrected through the set-points
-    push_integral_per_s: float = 4.0  # along the normal of a contact that moves an object (the shelf push)
-    push_integral_limit_m: float = 0.05
+    position_integral_per_s: float = 4.0  # where the force loop does not act (free space, a push)
+    position_integral_limit_m: float = 0.05
     orientation: float = 0.5
     damping: float = 0.05  # damped least squares: lambda (m, rad)
     force: float = 0.6  # extra hand force per newton of force error
@@ -83,11 +83,11 @@ class PrivilegedTeacher:
         self._sites = [model.site(s).id for s in ("left_palm", "right_palm")]
         self._dofs = [6 + ARM_JOINTS[side] for side in g1.HANDS]
         self._force_integral = np.zeros((num_envs, 2))
-        self._push_integral = np.zeros((num_envs, 2))
+        self._position_integral = np.zeros((num_envs, 2, 3))
 
     def reset(self, ids: np.ndarray) -> None:
         self._force_integral[ids] = 0.0
-        self._push_integral[ids] = 0.0
+        self._position_integral[ids] = 0.0
 
     def action(self, robot_qpos: np.ndarray, palm_force: np.ndarray, ref, object_qpos: np.ndarray) -> np.ndarray:
         """Joint-position targets (N, 29) for the next control period. ``robot_qpos`` (N, 36) measured,
@@ -110,8 +110,7 @@ class PrivilegedTeacher:
                     # lie flat on the surface (a full contact patch resists the object's pivoting); the rotation
                     # about the normal follows the reference
                     rot_error = (rot_error @ normal) * normal + np.cross(rot[h][:, 2], face.palm_axis)
-                dx = np.concatenate([g.position * error + self._push(e, h, error, normal, ref.hand_in_contact[e, h]
-                                                                     and not regulated[e, h]),
+                dx = np.concatenate([g.position * error + self._integral(e, h, error, regulated[e, h]),
                                      g.orientation * rot_error])
                 jac = jacobians[h]
                 dq = jac.T @ np.linalg.solve(jac @ jac.T + g.damping**2 * np.eye(6), dx)
@@ -127,17 +126,18 @@ class PrivilegedTeacher:
                 target[e, ARM_JOINTS[g1.HANDS[h]]] += dq
         return target
 
-    def _push(self, e: int, h: int, error: np.ndarray, normal: np.ndarray | None, pushing: bool) -> np.ndarray:
-        """Integral of the position error along the normal of a contact that moves an object against friction
-        (a shelf push before the wall): only there. In a grip, an integral of the palms' lag during the lift tilts
-        the box out of a light grip; on a stroke, the force loop owns the normal."""
-        if normal is None or not pushing:
-            self._push_integral[e, h] = 0.0
-            return np.zeros(3)
-        g = self.gains
-        self._push_integral[e, h] = np.clip(self._push_integral[e, h] + (error @ normal) * CONTROL_DT_S,
-                                            -g.push_integral_limit_m, g.push_integral_limit_m)
-        return g.push_integral_per_s * self._push_integral[e, h] * normal
+    def _integral(self, e: int, h: int, error: np.ndarray, regulated: bool) -> np.ndarray:
+        """Integral term of the palm position error where the force loop does not act: in free space (the hand
+        must clear the shelf box before it lowers) and along a push that moves an object against friction. Reset
+        where the force loop acts: in a grip, an integral of the palms' lag during the lift tilts the box out of a
+        light grip."""
+        if regulated:
+            self._position_integral[e, h] = 0.0
+        else:
+            limit = self.gains.position_integral_limit_m
+            self._position_integral[e, h] = np.clip(self._position_integral[e, h] + error * CONTROL_DT_S, -limit,
+                                                    limit)
+        return self.gains.position_integral_per_s * self._position_integral[e, h]
 
     def _site_frames(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Palm site positions (2, 3) and rotations (2, 3, 3) at a robot configuration (kinematics only)."""

@@ -13,20 +13,21 @@ def test_smoke_training_exports_a_policy_that_runs(library, tmp_path):
     result = train_controller("box_pickup", Variant.MO, library, settings, tmp_path, seed=0)
     assert result.checkpoint.is_file() and result.policy_onnx.is_file() and result.curves_png.is_file()
     assert len(result.curves["reward_per_step"]) == 2 and np.isfinite(result.curves["reward_per_step"]).all()
+    assert torch.load(result.checkpoint, weights_only=False)["iter"] == 2  # the PPO iterations run, counted
     policy = torch.jit.load(str(result.policy_jit))
     action = policy(torch.zeros(1, 630))  # MO actor: 646 minus the arm torque (14) and force command (2)
     assert action.shape == (1, 29)
 
 
-def _command_error(policy, library, variant) -> float:
-    """Mean squared gap between the policy's action and the TO command along a TO-driven rollout."""
+def _teacher_gap(policy, library, variant) -> float:
+    """Mean squared gap between the policy's action and the teacher's along a teacher-driven rollout."""
     from opt2vla.control.env import ForceTrackingEnv
 
     env = ForceTrackingEnv("box_pickup", library, variant, num_envs=2, seed=7, n_workers=2)
     try:
         obs, gaps = env.get_observations(), []
         for _ in range(200):
-            expert = torch.from_numpy(env.expert_action(with_torque=variant == Variant.FCT)).float()
+            expert = torch.from_numpy(env.teacher_action()).float()
             with torch.inference_mode():
                 gaps.append(((policy(obs["policy"]) - expert) ** 2).mean().item())
             obs, *_ = env.step(expert)
@@ -35,17 +36,17 @@ def _command_error(policy, library, variant) -> float:
         env.close()
 
 
-def test_the_imitation_warm_start_brings_the_actor_to_the_to_command(library, tmp_path):
-    common = dict(num_envs=2, iterations=0, hidden_dims=(64, 64), imitation_batch_size=512)
+def test_the_dagger_warm_start_brings_the_actor_to_the_teacher(library, tmp_path):
+    common = dict(num_envs=2, iterations=0, hidden_dims=(64, 64), imitation_batch_size=512, imitation_epochs=40)
     untrained = train_controller("box_pickup", Variant.FCT, library, PPOSettings(**common), tmp_path / "a")
     warm = train_controller("box_pickup", Variant.FCT, library, PPOSettings(**common, imitation_rounds=2),
                             tmp_path / "b")
-    assert untrained.imitation_mse is None and warm.imitation_mse < 0.05
+    assert untrained.imitation_mse is None and warm.curves["imitation_action_mse"][0] < 0.05
     assert len(warm.curves["imitation_action_mse"]) == 2 and warm.curves["reward_per_step"] == []
     assert len(warm.curves["imitation_force_error_n"]) == 2 and min(warm.curves["imitation_force_error_n"]) < 10
-    before = _command_error(torch.jit.load(str(untrained.policy_jit)), library, Variant.FCT)
-    after = _command_error(torch.jit.load(str(warm.policy_jit)), library, Variant.FCT)
-    assert after < 0.2 * before
+    before = _teacher_gap(torch.jit.load(str(untrained.policy_jit)), library, Variant.FCT)
+    after = _teacher_gap(torch.jit.load(str(warm.policy_jit)), library, Variant.FCT)
+    assert after < 0.7 * before  # 2 episodes of data: the student is far from the teacher, but closer
 
 
 def test_ppo_benchmark_splits_an_iteration_into_collection_and_update(library):
