@@ -424,7 +424,9 @@ def _release_json(store, spec: str) -> tuple[dict, dict]:
 def dataset_info(release: ReleaseArgument, store: StoreOption = DEFAULT_STORE,
                  s3_endpoint_url: EndpointOption = None,
                  as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
-    """A release's summary, counts per skill and band, formats and sizes, and provenance."""
+    """A release's summary, yield per skill and band (success-gated recording: released episodes / attempts),
+    counts per skill and band, formats and sizes, and provenance."""
+    from storage.artifacts import artifact_prefix
     from storage.releases import FORMATS, RELEASE_STAGE
 
     st = _open_checked_store(store, s3_endpoint_url)
@@ -436,8 +438,9 @@ def dataset_info(release: ReleaseArgument, store: StoreOption = DEFAULT_STORE,
     for e in episodes:
         counts.setdefault(e["skill"], {}).setdefault(e["band"], 0)
         counts[e["skill"]][e["band"]] += 1
+    quality = json.loads(st.get_bytes(f"{artifact_prefix(RELEASE_STAGE, record['digest'])}/meta/quality.json"))
     info = {"release": f"{record['name']}@{record['version']}", "digest": record["digest"],
-            "created": record["created"], "summary": record["summary"], "counts": counts,
+            "created": record["created"], **quality, "summary": record["summary"], "counts": counts,
             "format_bytes": sizes, "files": len(manifest["files"]), "upstream": manifest["upstream"],
             "stage": RELEASE_STAGE}
     _print_result(info, as_json, f"release {info['release']}")

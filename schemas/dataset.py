@@ -115,6 +115,9 @@ class RolloutConfig(BaseModel):
     episodes: int = Field(12, ge=1, description="episodes per skill, balanced over the force bands")
     episodes_per_shard: int = Field(4, ge=1, description="episodes per shard (one Prefect task and artifact each)")
     simulations_per_batch: int = Field(4, ge=1, description="episodes of a shard simulated at once")
+    max_attempts: int = Field(3, ge=1, description=(
+        "attempts per planned episode (slot): a failed attempt is retried with a new seed and another trajectory of "
+        "the same force band; only successful episodes are released, a slot out of attempts is reported"))
     seed: int = Field(0, description="seed of the episode plan (trajectories, appearances) and the reset noise")
 
 

@@ -16,6 +16,7 @@ from prefect.artifacts import create_markdown_artifact
 from opt2vla.dataset.card import FORCE_PLOT, dataset_card, plot_force_by_band
 from opt2vla.dataset.gr00t_export import export_v21, validate_v21_export
 from opt2vla.dataset.lerobot_writer import aggregate
+from opt2vla.dataset.quality import release_quality
 from opt2vla.provenance import RELEASE_PACKAGES, code_version
 from opt2vla.robot.model import asset_dir
 from opt2vla.rollouts.shard import LAYOUT, mcap_name
@@ -70,11 +71,15 @@ def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, lib
     out = tmp / "release"
     repo_id = f"opt2vla/{config.name}"
     roots, episodes = [], []
+    attempts: dict[str, list[dict]] = {}
     for skill, refs in shards.items():
         for i, ref in enumerate(refs):
             folder = fetch_artifact(store, "rollouts", ref.digest, tmp / "shards" / f"{skill}-{i}")
-            roots.append(folder / "lerobot")
-            for ep in json.loads((folder / "episodes.json").read_text()):
+            attempts.setdefault(skill, []).extend(json.loads((folder / "attempts.json").read_text()))
+            released = json.loads((folder / "episodes.json").read_text())
+            if released:  # a shard whose every slot ran out of attempts holds an empty dataset
+                roots.append(folder / "lerobot")
+            for ep in released:
                 index = len(episodes)
                 source = folder / "mcap" / mcap_name(skill, ep["episode"])
                 (out / "mcap").mkdir(parents=True, exist_ok=True)
@@ -85,6 +90,8 @@ def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, lib
     validation = validate_v21_export(out / "gr00t", out / "lerobot", repo_id, tmp / "validation")
     (out / "meta").mkdir()
     (out / "meta" / "episodes.jsonl").write_text("".join(json.dumps(e) + "\n" for e in episodes))
+    quality = release_quality(attempts)
+    (out / "meta" / "quality.json").write_text(json.dumps(quality, indent=1))
     provenance = {"code_version": code_version(*RELEASE_PACKAGES), "preset": preset, "seed": seed,
                   "digests": _upstream(shards, libraries, controllers), "gr00t_validation": validation}
     (out / "provenance").mkdir()
@@ -97,9 +104,10 @@ def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, lib
     plot_force_by_band(episodes, out / FORCE_PLOT)
     licence = asset_dir().joinpath("LICENSE").read_text()
     (out / "README.md").write_text(dataset_card(config.name, repo_id, episodes, LAYOUT.features(), provenance,
-                                                validation, licence))
+                                                validation, licence, quality))
     summary = {"episodes": len(episodes), "frames": sum(e["frames"] for e in episodes),
                "skills": sorted(shards), "success_rate": sum(e["success"] for e in episodes) / len(episodes),
+               "yield": {skill: q["yield"] for skill, q in quality["skills"].items()},
                "fall_rate": sum(e["fell"] for e in episodes) / len(episodes),
                "bytes": sum(p.stat().st_size for p in out.rglob("*") if p.is_file())}
     with write_artifact(store, stage=RELEASE_STAGE, code_version=code_version(*RELEASE_PACKAGES),

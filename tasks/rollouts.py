@@ -26,7 +26,8 @@ STAGE = "rollouts"
 
 def _config(skill: str, shard: int, specs: list[EpisodeSpec], config: RolloutConfig) -> dict:
     return {"skill": skill, "shard": shard, "episodes": [vars(s) for s in specs],
-            "simulations_per_batch": config.simulations_per_batch, "seed": config.seed}
+            "simulations_per_batch": config.simulations_per_batch, "seed": config.seed,
+            "max_attempts": config.max_attempts}
 
 
 def _upstream(library: ArtifactRef, controller: ArtifactRef) -> dict[str, str]:
@@ -63,17 +64,18 @@ def record_rollout_shard(skill: str, shard: int, specs: list[EpisodeSpec], confi
         store.get_file(f"{controller.key_prefix}policy.pt", folder / "inputs" / "policy.pt")
         references = load_library(library)
         policy = torch.jit.load(str(folder / "inputs" / "policy.pt"))
-        summaries = record_shard(skill, shard, specs, references, policy_actor(policy), config.simulations_per_batch,
-                                 config.seed, folder / "shard",
-                                 metadata={"controller": controller.digest, "library": library.digest})
+        summaries, attempts = record_shard(
+            skill, shard, specs, references, policy_actor(policy), config.simulations_per_batch, config.seed,
+            folder / "shard", config.max_attempts,
+            metadata={"controller": controller.digest, "library": library.digest})
         with write_artifact(store, stage=STAGE, code_version=code_version(*ROLLOUT_PACKAGES),
                             config=_config(skill, shard, specs, config), seed=config.seed,
                             upstream=_upstream(library, controller), digest=digest) as writer:
             for path in sorted(p for p in (folder / "shard").rglob("*") if p.is_file()):
                 writer.add_file(path.relative_to(folder / "shard").as_posix(), path)
             writer.summary.update({
-                "skill": skill, "shard": shard, "episodes": len(summaries),
+                "skill": skill, "shard": shard, "episodes": len(summaries), "planned": len(specs),
+                "attempts": len(attempts), "yield": len(summaries) / len(attempts),
                 "frames": sum(s["frames"] for s in summaries),
-                "success_rate": sum(s["success"] for s in summaries) / max(len(summaries), 1),
-                "fall_rate": sum(s["fell"] for s in summaries) / max(len(summaries), 1)})
+                "fall_rate": sum(a["fell"] for a in attempts) / len(attempts)})
     return ArtifactRef(stage=STAGE, digest=digest, store_url=store_url, summary=writer.manifest["summary"])

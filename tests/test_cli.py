@@ -68,15 +68,22 @@ def test_unknown_variant_is_named_with_the_allowed_ones(tmp_path):
     assert done.returncode == 2 and "unknown variant 'XYZ' (allowed: MO, FC, FCT)" in done.stderr
 
 
-def _publish(store, version: str, episodes: list[dict], state_dim: int) -> None:
+def _publish(store, version: str, episodes: list[dict], state_dim: int, failed_attempts: int = 0) -> None:
+    from opt2vla.dataset.quality import release_quality
     from storage import write_artifact
     from storage.releases import RELEASE_STAGE, publish_release
+
+    attempts = [{"episode": i, "band": e["band"], "success": True, "fell": False, "force_mae_n": 1.0}
+                for i, e in enumerate(episodes)]
+    attempts += [{"episode": len(episodes), "band": "firm", "success": False, "fell": True, "force_mae_n": None}
+                 ] * failed_attempts
 
     info = {"features": {"observation.state": {"dtype": "float32", "shape": [state_dim]}}}
     with write_artifact(store, stage=RELEASE_STAGE, code_version="test", config={"name": "g1-x", "v": version},
                         seed=0, upstream={"rollouts/wipe/0": version * 32}) as writer:
         writer.add_bytes("lerobot/meta/info.json", json.dumps(info).encode())
         writer.add_bytes("meta/episodes.jsonl", "".join(json.dumps(e) + "\n" for e in episodes).encode())
+        writer.add_bytes("meta/quality.json", json.dumps(release_quality({"wipe": attempts})).encode())
     publish_release(store, "g1-x", version, writer.digest, {"episodes": len(episodes)})
 
 
@@ -86,9 +93,13 @@ def test_dataset_info_and_diff_report_counts_config_and_schema(tmp_path):
     store = open_store(str(tmp_path / "store"))
     wipe = {"skill": "wipe", "band": "firm"}
     _publish(store, "v1", [wipe, wipe], 78)
-    _publish(store, "v2", [wipe, {"skill": "wipe", "band": "strong"}], 80)
+    _publish(store, "v2", [wipe, {"skill": "wipe", "band": "strong"}], 80, failed_attempts=2)
     info = json.loads(run("dataset", "info", "g1-x", "--json", "--store", str(tmp_path / "store")).stdout)
     assert info["release"] == "g1-x@v2" and info["counts"] == {"wipe": {"firm": 1, "strong": 1}}
+    wipe_quality = info["skills"]["wipe"]
+    assert info["episodes"] == 2 and wipe_quality["yield"] == 0.5 and wipe_quality["attempts"] == 4
+    assert wipe_quality["exhausted_slots"] == 1 and wipe_quality["bands"]["firm"]["yield"] == pytest.approx(1 / 3)
+    assert wipe_quality["fall_rate"] == 0.5 and wipe_quality["bands"]["strong"]["force_mae_n"] == 1.0
     diff = json.loads(run("dataset", "diff", "g1-x@v1", "g1-x@v2", "--json", "--store",
                           str(tmp_path / "store")).stdout.strip().splitlines()[-1])
     assert diff["counts"] == {"wipe/firm": [2, 1], "wipe/strong": [None, 1]}

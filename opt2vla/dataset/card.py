@@ -9,7 +9,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
 from schemas.dataset import CAMERA_KEY, DATASET_FPS, FORCE_BANDS, PROMPTS  # noqa: E402
 
@@ -36,26 +35,28 @@ def plot_force_by_band(episodes: list[dict], out: Path) -> Path:
     return out
 
 
+def _percent(value: float | None) -> str:
+    return "n/a" if value is None else f"{100 * value:.0f} %"
+
+
 def _table(header: list[str], rows: list[list]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     return "\n".join(lines + ["| " + " | ".join(str(c) for c in row) + " |" for row in rows])
 
 
 def dataset_card(name: str, repo_id: str, episodes: list[dict], features: dict, provenance: dict,
-                 validation: dict, licence: str) -> str:
-    """Markdown: contents, schema, counts per skill x band x mass, success and force tracking, how to load and
-    view, provenance, licence."""
+                 validation: dict, licence: str, quality: dict) -> str:
+    """Markdown: contents, schema, counts per skill x band x mass, yield (success-gated recording), falls and force
+    tracking, how to load and view, provenance, licence. ``quality``: ``opt2vla.dataset.quality.release_quality``."""
     frames = sum(e["frames"] for e in episodes)
     counts = Counter((e["skill"], e["band"], e["box_mass_kg"]) for e in episodes)
     count_rows = [[s, b, "-" if m is None else f"{m:g} kg", n] for (s, b, m), n in sorted(
         counts.items(), key=lambda kv: (kv[0][0], list(FORCE_BANDS).index(kv[0][1]), kv[0][2] or 0))]
-    skill_rows = []
-    for skill in sorted({e["skill"] for e in episodes}):
-        rows = [e for e in episodes if e["skill"] == skill]
-        maes = [e["force_mae_n"] for e in rows if e["force_mae_n"] is not None]
-        skill_rows.append([skill, len(rows), f"{100 * np.mean([e['success'] for e in rows]):.0f} %",
-                           f"{100 * np.mean([e['fell'] for e in rows]):.0f} %",
-                           f"{np.mean(maes):.2f}" if maes else "n/a"])
+    yield_rows = [[skill, band, q["episodes"], q["attempts"], _percent(q["yield"]), _percent(q["fall_rate"]),
+                   "n/a" if q["force_mae_n"] is None else f"{q['force_mae_n']:.2f}"]
+                  for skill, s in sorted(quality["skills"].items())
+                  for band, q in [*s["bands"].items(), ("all", s)]]
+    exhausted = {skill: s["exhausted_slots"] for skill, s in quality["skills"].items() if s["exhausted_slots"]}
     schema_rows = [[f"`{k}`", v["dtype"], "x".join(map(str, v["shape"])),
                     ", ".join(v["names"][:4]) + (" ..." if len(v["names"]) > 4 else "")]
                    for k, v in features.items()]
@@ -82,7 +83,13 @@ firm 7-14 N, strong 14-20 N. Prompts: {"; ".join(f'"{p}"' for p in PROMPTS.value
 
 {_table(["skill", "band", "box mass", "episodes"], count_rows)}
 
-{_table(["skill", "episodes", "success", "falls", "force MAE (N)"], skill_rows)}
+Recording is success-gated: each planned episode is attempted (a new seed and another trajectory of its band each
+time) until the skill's success test passes, at most a fixed number of times; only successful episodes are released.
+Yield = released / attempts; falls over all attempts; force MAE over the released episodes.
+
+{_table(["skill", "band", "episodes", "attempts", "yield", "falls", "force MAE (N)"], yield_rows)}
+
+Planned episodes out of attempts (not released): {exhausted or "none"}.
 
 ![realized vs commanded force]({FORCE_PLOT})
 

@@ -15,6 +15,7 @@ from tensordict import TensorDict
 
 from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.references import ReferenceLibrary
+from opt2vla.control.rollout import teacher_actor
 from opt2vla.dataset.lerobot_writer import aggregate, write_episodes
 from opt2vla.rollouts.plan import plan_episodes, shards_of
 from opt2vla.rollouts.recorder import EpisodeSpec, record_batch
@@ -67,7 +68,7 @@ def _shard_job(args: tuple[str, ReferenceLibrary, list[EpisodeSpec], int, Path])
     os.environ["OMP_NUM_THREADS"] = "1"
     torch.set_num_threads(1)
     start = time.perf_counter()
-    record_shard(skill, shard, specs, library, _zero_actor, len(specs), 0, out)
+    record_shard(skill, shard, specs, library, teacher_actor, len(specs), 0, out)  # real episodes, all released
     return time.perf_counter() - start
 
 

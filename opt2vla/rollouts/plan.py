@@ -1,6 +1,6 @@
 """The episode plan of a skill's rollouts: which TO trajectory (scene and force level) and appearance each episode
-gets, balanced over the force bands, and how the plan is cut into shards. Pure functions of the library and a seed,
-so a rerun of a shard records exactly the episodes it would have."""
+gets, balanced over the force bands, the retries of a failed slot, and how the plan is cut into shards. Pure
+functions of the library and a seed, so a rerun of a shard records exactly the episodes it would have."""
 
 from __future__ import annotations
 
@@ -22,6 +22,16 @@ def plan_episodes(library: ReferenceLibrary, n_episodes: int, seed: int) -> list
     return [EpisodeSpec(index=k, trajectory=int(rng.choice(by_band[present[k % len(present)]])),
                         appearance=int(rng.integers(N_APPEARANCES)))
             for k in range(n_episodes)]
+
+
+def retry(library: ReferenceLibrary, spec: EpisodeSpec, attempt: int, seed: int) -> EpisodeSpec:
+    """Attempt ``attempt`` (>= 1) at a slot whose earlier attempts failed: another trajectory of the same force band
+    (a function of the seed, the slot and the attempt), the same appearance."""
+    band = band_of(float(library.target_force_n[spec.trajectory]))
+    same_band = np.flatnonzero([band_of(float(f)) == band for f in library.target_force_n])
+    rng = np.random.default_rng((seed, spec.index, attempt))
+    return EpisodeSpec(index=spec.index, trajectory=int(rng.choice(same_band)), appearance=spec.appearance,
+                       attempt=attempt)
 
 
 def shards_of(episodes: list[EpisodeSpec], episodes_per_shard: int) -> list[list[EpisodeSpec]]:

@@ -35,11 +35,13 @@ JPEG_QUALITY = 85
 
 @dataclass(frozen=True)
 class EpisodeSpec:
-    """One planned episode: a library trajectory (scene and force level) and an appearance."""
+    """One planned episode (a slot of the plan): a library trajectory (scene and force level), an appearance, and
+    which attempt at the slot it is (``plan.retry``)."""
 
     index: int
     trajectory: int
     appearance: int
+    attempt: int = 0
 
 
 @dataclass
@@ -68,9 +70,9 @@ class RecordedEpisode:
 
     def summary(self) -> dict:
         """The per-episode metadata row of the release."""
-        return {"episode": self.spec.index, "skill": self.skill, "prompt": self.prompt, "band": self.band,
-                "target_force_n": self.target_force_n, "trajectory": self.spec.trajectory, "scene": self.scene,
-                "appearance": self.spec.appearance, "box_mass_kg": self.scene.get("box_mass_kg"),
+        return {"episode": self.spec.index, "attempt": self.spec.attempt, "skill": self.skill, "prompt": self.prompt,
+                "band": self.band, "target_force_n": self.target_force_n, "trajectory": self.spec.trajectory,
+                "scene": self.scene, "appearance": self.spec.appearance, "box_mass_kg": self.scene.get("box_mass_kg"),
                 "table_height_m": self.scene.get("table_height_m"), "seed": self.seed, "frames": len(self.jpegs),
                 "fell": self.fell, "success": self.success, "force_mae_n": self.force_mae_n,
                 "measured_force_n": self.measured_force_n, **self.metadata}

@@ -1,5 +1,6 @@
-"""One rollout shard on disk: its episodes recorded batch by batch into a LeRobot v3.0 dataset (``lerobot/``), one
-MCAP log per episode (``mcap/``) and the episodes' metadata (``episodes.json``)."""
+"""One rollout shard on disk: its successful episodes recorded batch by batch into a LeRobot v3.0 dataset
+(``lerobot/``), one MCAP log per episode (``mcap/``), the episodes' metadata (``episodes.json``) and every attempt
+(``attempts.json``)."""
 
 from __future__ import annotations
 
@@ -12,38 +13,58 @@ from opt2vla.control.rollout import Actor
 from opt2vla.dataset.lerobot_writer import write_episodes
 from opt2vla.dataset.mcap_log import write_episode_mcap
 from opt2vla.robot import g1_constants as g1
+from opt2vla.rollouts.plan import retry
 from opt2vla.rollouts.recorder import EpisodeSpec, record_batch
 from schemas.dataset import FrameLayout
 
 LAYOUT = FrameLayout(g1.JOINT_NAMES, g1.ARM_JOINT_NAMES)
+ATTEMPT_FIELDS = ("episode", "attempt", "band", "target_force_n", "trajectory", "success", "fell", "force_mae_n")
 
 
-def batch_seed(seed: int, shard: int, first_episode: int) -> int:
-    """The reset-noise seed of a batch: a function of the plan's seed and the batch's place in it."""
-    return seed * 1_000_003 + shard * 1009 + first_episode
+def batch_seed(seed: int, shard: int, first_episode: int, attempt: int = 0) -> int:
+    """The reset-noise seed of a batch: a function of the plan's seed, the batch's place in it and the attempt."""
+    return seed * 1_000_003 + shard * 1009 + first_episode + attempt * 100_003
 
 
 def mcap_name(skill: str, episode: int) -> str:
     return f"{skill}_{episode:06d}.mcap"
 
 
-def record_shard(skill: str, shard: int, specs: list[EpisodeSpec], library: ReferenceLibrary,
-                 act: Actor, simulations_per_batch: int, seed: int, out: Path,
-                 metadata: dict | None = None) -> list[dict]:
-    """Record ``specs`` into ``out`` (which must not hold a shard yet); returns the episodes' metadata rows."""
+def record_shard(skill: str, shard: int, specs: list[EpisodeSpec], library: ReferenceLibrary, act: Actor,
+                 simulations_per_batch: int, seed: int, out: Path, max_attempts: int = 1,
+                 metadata: dict | None = None) -> tuple[list[dict], list[dict]]:
+    """Record ``specs`` into ``out`` (which must not hold a shard yet), success-gated: each slot is attempted until
+    an episode succeeds, at most ``max_attempts`` times (``plan.retry``: a new seed and another trajectory of the
+    band). Only successful episodes are written. Returns the written episodes' metadata rows and one row per
+    attempt (``attempts.json``; a slot whose last attempt failed is out of attempts)."""
     summaries: list[dict] = []
+    attempts: list[dict] = []
     (out / "mcap").mkdir(parents=True)
 
     def episodes() -> Iterator[tuple[dict, str]]:
-        for b in range(0, len(specs), simulations_per_batch):
-            batch = specs[b: b + simulations_per_batch]
-            for ep in record_batch(skill, library, act, batch, batch_seed(seed, shard, b), metadata=metadata):
-                write_episode_mcap(out / "mcap" / mcap_name(skill, ep.spec.index), ep.control, ep.jpegs,
-                                   {k: json.dumps(v) for k, v in ep.summary().items()})
-                summaries.append(ep.summary())
-                yield ep.frames, ep.prompt
-            print(f"{skill} shard {shard}: {len(summaries)}/{len(specs)} episodes recorded")
+        pending = list(specs)
+        for attempt in range(max_attempts):
+            tried = pending if attempt == 0 else [retry(library, spec, attempt, seed) for spec in pending]
+            pending = []
+            for b in range(0, len(tried), simulations_per_batch):
+                batch = tried[b: b + simulations_per_batch]
+                for ep in record_batch(skill, library, act, batch, batch_seed(seed, shard, b, attempt),
+                                       metadata=metadata):
+                    attempts.append({k: ep.summary()[k] for k in ATTEMPT_FIELDS})
+                    if not ep.success:
+                        pending.append(ep.spec)
+                        continue
+                    write_episode_mcap(out / "mcap" / mcap_name(skill, ep.spec.index), ep.control, ep.jpegs,
+                                       {k: json.dumps(v) for k, v in ep.summary().items()})
+                    summaries.append(ep.summary())
+                    yield ep.frames, ep.prompt
+            print(f"{skill} shard {shard}: attempt {attempt + 1}/{max_attempts}, {len(summaries)}/{len(specs)} "
+                  f"episodes succeeded")
+            if not pending:
+                break
 
     write_episodes(episodes(), out / "lerobot", f"opt2vla/{skill}-shard-{shard}", LAYOUT)
+    summaries.sort(key=lambda row: row["episode"])
     (out / "episodes.json").write_text(json.dumps(summaries, indent=1))
-    return summaries
+    (out / "attempts.json").write_text(json.dumps(attempts, indent=1))
+    return summaries, attempts
