@@ -36,15 +36,14 @@ def _to(wipe: WipeGrid, shelf: ShelfPushGrid, pickup: BoxPickupGrid) -> dict[str
 _LOCAL_FORCES = (2.5, 5.0, 7.5, 10.0, 12.5, 15.0, 17.5, 20.0)
 _BENCH_FORCES = tuple(float(f) for f in range(1, 21))
 _PAPER_FORCES = tuple(f / 2 for f in range(1, 41))
-# CPU presets: DAgger warm start on the TO commands, then a short PPO fine-tune with small exploration noise
+# CPU presets: DAgger from the privileged teacher. PPO fine-tuning stays available (``iterations``) but no preset
+# uses it: no committed command shows it helping at these sample budgets (smoke runs two iterations to test it).
 _FINE_TUNE_STD = 0.1
-_FINE_TUNE_LR = 1e-4
 _SHELF_POSITIONS = tuple((dx, dy) for dx in (-0.02, 0.0, 0.02) for dy in (-0.03, 0.0, 0.03)) + ((0.03, 0.03),)
 
-# bench: the DAgger warm start alone (the best of 3 rounds by closed-loop force error). Measured once on wipe FCT
-# (bench library, seed 0, an exploration run outside the repo's commands): 3 rounds give 2.8 N MAE, and 10 critic-
-# only + 50 PPO iterations after them (std 0.1, lr 1e-4) raise it to 13.1 N: at this sample budget PPO trades the
-# force for the easier tracking rewards. The smoke and local presets still run PPO after the warm start.
+# bench: DAgger alone (the best of 3 rounds by closed-loop force error). With the earlier open-loop TO expert, 10
+# critic-only + 50 PPO iterations after DAgger raised wipe FCT's MAE from 2.8 to 13.1 N (one exploration run
+# outside the repo's commands, bench library, seed 0): at this budget PPO traded force for the tracking rewards.
 _BENCH_TRAINING = PPOSettings(num_envs=128, iterations=0, imitation_rounds=3, imitation_epochs=10)
 
 PRESETS: dict[str, Preset] = {
@@ -61,8 +60,7 @@ PRESETS: dict[str, Preset] = {
         WipeGrid(forces_n=_LOCAL_FORCES, table_heights_m=(0.66, 0.67, 0.68)),
         ShelfPushGrid(forces_n=_LOCAL_FORCES, box_offsets_m=((0.0, 0.0), (0.03, 0.0), (0.0, 0.03), (-0.02, -0.02))),
         BoxPickupGrid(forces_n=(3.0, *_LOCAL_FORCES[1:]), box_offsets_m=((0.0, 0.0), (0.02, 0.02))),
-    ), fct_training=PPOSettings(num_envs=64, iterations=10, imitation_rounds=2, critic_warmup_iterations=5,
-                                init_noise_std=_FINE_TUNE_STD, learning_rate=_FINE_TUNE_LR),
+    ), fct_training=PPOSettings(num_envs=64, iterations=0, imitation_rounds=2, imitation_epochs=10),
         rollouts=RolloutConfig(episodes=12, episodes_per_shard=6, simulations_per_batch=6),
         release=ReleaseConfig(name="g1-force-local")),
     "bench": Preset(name="bench", to_generation=_to(
