@@ -139,11 +139,14 @@ def camera_quat(image_right: np.ndarray, image_up: np.ndarray) -> np.ndarray:
 
 
 def _add_chest_camera(spec: mujoco.MjSpec) -> None:
-    """A chest camera pitched down at the workspace in front of the robot."""
-    pitch_down = np.deg2rad(55.0)
+    """A wide-angle camera at the front of the upper chest, pitched 45 degrees down, so that both hands and the
+    object stay in view through every skill (checked over teacher episodes of the local grid: at 55 degrees and a
+    75-degree field of view the hands left the frame in 30-45 % of a wipe or shelf push, and a lifted box left it at
+    the top; higher up, the head occludes the view)."""
+    pitch_down = np.deg2rad(45.0)
     quat = camera_quat(image_right=[0.0, -1.0, 0.0], image_up=[np.sin(pitch_down), 0.0, np.cos(pitch_down)])
     spec.body(g1.TORSO_BODY).add_camera(
-        name=CHEST_CAMERA, pos=[0.09, 0.0, 0.32], quat=quat, fovy=75.0, resolution=list(CHEST_CAMERA_RESOLUTION)
+        name=CHEST_CAMERA, pos=[0.12, 0.0, 0.36], quat=quat, fovy=100.0, resolution=list(CHEST_CAMERA_RESOLUTION)
     )
 
 

@@ -60,3 +60,21 @@ class CameraRenderer:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def project_to_image(model: mujoco.MjModel, data: mujoco.MjData, points: np.ndarray,
+                     camera: str = CHEST_CAMERA) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel coordinates (k, 2) (u right, v down) of world ``points`` (k, 3) in a camera's image (pinhole with the
+    camera's vertical field of view and resolution), and whether each lies in front of the camera and inside the
+    frame."""
+    cam = model.camera(camera)
+    width, height = model.cam_resolution[cam.id]
+    rotation, origin = data.cam_xmat[cam.id].reshape(3, 3), data.cam_xpos[cam.id]
+    local = (np.atleast_2d(points) - origin) @ rotation  # camera frame: x right, y up, looking along -z
+    depth = -local[:, 2]
+    focal = (height / 2) / np.tan(np.deg2rad(model.cam_fovy[cam.id]) / 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pixels = np.stack([width / 2 + focal * local[:, 0] / depth, height / 2 - focal * local[:, 1] / depth], 1)
+    visible = (depth > 0) & (pixels[:, 0] >= 0) & (pixels[:, 0] < width) & (pixels[:, 1] >= 0) & (
+        pixels[:, 1] < height)
+    return pixels, visible
