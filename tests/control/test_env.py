@@ -118,3 +118,40 @@ def test_a_reset_puts_the_box_back_and_moves_the_table_within_one_centimetre(lib
         assert np.ptp(heights) > 0.002
     finally:
         env.close()
+
+
+def test_the_last_sensing_of_an_ended_episode_is_not_overwritten_by_the_reset(library):
+    """A hand error bound of 1 um ends every episode at its first step: what ``last_sensing`` holds for that step is
+    the simulation before the reset, not the new episode's reset noise (the env must not alias it)."""
+    from schemas.control import ControlEnvConfig
+
+    env = ForceTrackingEnv("box_pickup", library, Variant.FCT, num_envs=2, seed=0, n_workers=1,
+                           config=ControlEnvConfig(max_ee_error_m=1e-6))
+    try:
+        _, _, done, _ = env.step(torch.zeros(2, 29))
+        ended_velocities = env.last_sensing.joint_vel.copy()
+        restarted = env.sim.sense().joint_vel
+        assert done.all() and not np.allclose(ended_velocities, restarted)
+    finally:
+        env.close()
+
+
+def test_joint_position_noise_is_drawn_per_environment(library):
+    """Two environments on the same trajectory without reset noise see the same joints; the noise pushed into the
+    joint-position history differs between them (one draw per environment, not one shared draw)."""
+    from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
+    from schemas.control import ControlEnvConfig
+
+    randomization = EVALUATION_RANDOMIZATION.model_copy(update={
+        "joint_pos_std_rad": 0.05, "reset_joint_pos_std_rad": 0.0, "reset_joint_vel_std_rad_s": 0.0,
+        "reset_root_vel_std_m_s": 0.0})
+    env = ForceTrackingEnv("box_pickup", library, Variant.FCT, num_envs=2, seed=0, n_workers=1,
+                           config=ControlEnvConfig(randomization=randomization), trajectories=np.array([0, 0]))
+    try:
+        env.step(torch.zeros(2, 29))
+        noise = env._joint_history.flat()[:, -29:] - env.last_sensing.joint_pos
+        np.testing.assert_allclose(env.last_sensing.joint_pos[0], env.last_sensing.joint_pos[1], atol=1e-9)
+        assert np.abs(noise).max() > 0.01 and not np.allclose(noise[0], noise[1])
+    finally:
+        env.close()
+
