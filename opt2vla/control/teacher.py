@@ -12,6 +12,10 @@ top of the TO set-points and the TO torque feedforward (``u / kp``, which a PD a
   compliance: a hand force ``F`` needs joint torques ``J^T F``, i.e. set-point offsets ``J^T F / kp``. Where the
   force loop acts, the palm position is tracked in the contact's tangent plane only.
 
+Every feedback term is bounded (the palm error per step, both integrals' contributions): DAgger asks the teacher to
+label the student's states, and far off the reference an unbounded integral asked for hundreds of newtons, labels
+no student could fit.
+
 The phase logic a skill needs is in when the force loop acts (:func:`force_regulated`): wherever the reference holds
 the hand in contact, except that a shelf push regulates force only once the box touches the wall (before that the
 hand tracks the push along the normal too).
@@ -62,12 +66,13 @@ class TeacherGains:
 
     position: float = 1.0  # fraction of the palm position error corrected through the set-points
     position_integral_per_s: float = 4.0  # where the force loop does not act (free space, a push)
-    position_integral_limit_m: float = 0.05
+    position_integral_limit_m: float = 0.03  # the most the integral term shifts a palm target
+    max_position_error_m: float = 0.15  # larger palm errors are corrected at this length per step
     orientation: float = 0.5
     damping: float = 0.05  # damped least squares: lambda (m, rad)
     force: float = 0.6  # extra hand force per newton of force error
     force_integral_per_s: float = 15.0
-    force_integral_limit_n: float = 15.0
+    force_integral_limit_n: float = 25.0  # the most force the integral term adds (anti-windup)
 
 
 class PrivilegedTeacher:
@@ -100,7 +105,7 @@ class PrivilegedTeacher:
             ref_rot = self._site_frames(np.concatenate([ref.base_pos[e], ref.base_quat[e], ref.joint_pos[e]]))[1]
             (pos, rot), jacobians = self._site_frames(robot_qpos[e]), self._jacobians()
             for h in (0, 1):
-                error = ref.ee_pos[e, h] - pos[h]
+                error = _clip_norm(ref.ee_pos[e, h] - pos[h], g.max_position_error_m)
                 face = self.faces.get(h)
                 normal = None if face is None else np.asarray(face.normal)
                 if regulated[e, h]:
@@ -116,8 +121,8 @@ class PrivilegedTeacher:
                 dq = jac.T @ np.linalg.solve(jac @ jac.T + g.damping**2 * np.eye(6), dx)
                 if regulated[e, h]:
                     force_error = ref.contact_force_n[e, h] - palm_force[e, h]
-                    self._force_integral[e, h] = np.clip(self._force_integral[e, h] + force_error * dt,
-                                                         -g.force_integral_limit_n, g.force_integral_limit_n)
+                    limit = g.force_integral_limit_n / g.force_integral_per_s
+                    self._force_integral[e, h] = np.clip(self._force_integral[e, h] + force_error * dt, -limit, limit)
                     push = g.force * force_error + g.force_integral_per_s * self._force_integral[e, h]
                     # the hand pushes into the surface (along -normal): torques J^T F, set-point shift J^T F / kp
                     dq = dq + jac[:3].T @ (-push * normal) / self.kp[ARM_JOINTS[g1.HANDS[h]]]
@@ -134,7 +139,7 @@ class PrivilegedTeacher:
         if regulated:
             self._position_integral[e, h] = 0.0
         else:
-            limit = self.gains.position_integral_limit_m
+            limit = self.gains.position_integral_limit_m / self.gains.position_integral_per_s
             self._position_integral[e, h] = np.clip(self._position_integral[e, h] + error * CONTROL_DT_S, -limit,
                                                     limit)
         return self.gains.position_integral_per_s * self._position_integral[e, h]
@@ -155,6 +160,11 @@ class PrivilegedTeacher:
             mujoco.mj_jacSite(self.model, self._data, jacp, jacr, site)
             out.append(np.vstack([jacp[:, dofs], jacr[:, dofs]]))
         return out
+
+
+def _clip_norm(vector: np.ndarray, limit: float) -> np.ndarray:
+    norm = float(np.linalg.norm(vector))
+    return vector if norm <= limit else vector * (limit / norm)
 
 
 def force_regulated(skill: str, hand_in_contact: np.ndarray, object_qpos: np.ndarray) -> np.ndarray:

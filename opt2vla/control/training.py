@@ -42,6 +42,8 @@ def runner_config(settings: PPOSettings) -> dict:
 
 
 PPO_CURVES = ("reward_per_step", "contact_force_error_n", "fall_rate")
+TEACHER_SHARE = 0.5
+"""DAgger round r drives this share ** r of the environments by the teacher (all in the first round)."""
 
 
 @dataclass
@@ -57,7 +59,8 @@ class TrainingResult:
 def imitate_teacher(runner: OnPolicyRunner, env: ForceTrackingEnv, settings: PPOSettings,
                     generator: torch.Generator) -> tuple[list[float], list[float]]:
     """DAgger from the privileged feedback teacher (``env.teacher_action``, ``teacher.py``): the first round executes
-    the teacher's action (with noise), later rounds the student's own, and the teacher labels every visited state;
+    the teacher's action (with noise), later rounds the student's own in a growing share of the environments (half,
+    then three quarters, ...), and the teacher labels every visited state;
     the actor's mean is regressed on all of them after each round. The teacher corrects a state off the reference
     (the open-loop TO command does not, so a student imitating it inherits the open-loop failures). The variant
     sets the teacher's loops: MO imitates it without its force loop and TO torque feedforward, FC with the force
@@ -80,7 +83,7 @@ def imitate_teacher(runner: OnPolicyRunner, env: ForceTrackingEnv, settings: PPO
     best_state: dict | None = None
     for round_ in range(settings.imitation_rounds):
         actor.eval()
-        visited, labels = collect_dagger_round(env, None if round_ == 0 else actor, settings.imitation_action_noise,
+        visited, labels = collect_dagger_round(env, actor, TEACHER_SHARE ** round_, settings.imitation_action_noise,
                                                generator)
         observations.append(visited)
         targets.append(labels)
@@ -101,18 +104,21 @@ def imitate_teacher(runner: OnPolicyRunner, env: ForceTrackingEnv, settings: PPO
     return losses, force_errors
 
 
-def collect_dagger_round(env: ForceTrackingEnv, student: torch.nn.Module | None, action_noise: float,
+def collect_dagger_round(env: ForceTrackingEnv, student: torch.nn.Module, teacher_share: float, action_noise: float,
                          generator: torch.Generator) -> tuple[TensorDict, torch.Tensor]:
-    """One episode per env from a fresh reset, driven by ``student`` (``None``: the teacher) plus Gaussian action
-    noise; returns every visited observation and the teacher's action at it (its label)."""
+    """One episode per env from a fresh reset plus Gaussian action noise, the first ``teacher_share`` of the envs
+    driven by the teacher and the others by ``student`` (DAgger's mixture: the data stays near the states a good
+    controller visits while covering the student's own); returns every visited observation and the teacher's action
+    at it (its label)."""
     obs = env.reset_all()
     observations, labels = [], []
+    by_teacher = (torch.arange(env.num_envs) < round(teacher_share * env.num_envs))[:, None]
     with torch.inference_mode():
         for _ in range(env.max_episode_length):
             label = torch.from_numpy(env.teacher_action()).float()  # once per step: the teacher has state
             observations.append(obs.clone())
             labels.append(label)
-            executed = label if student is None else student(obs)
+            executed = label if by_teacher.all() else torch.where(by_teacher, label, student(obs))
             obs, *_ = env.step(executed + action_noise * torch.randn(label.shape, generator=generator))
     return torch.cat(observations), torch.cat(labels)
 

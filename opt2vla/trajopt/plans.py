@@ -38,6 +38,8 @@ WIPE_CENTER_XY_M = np.array([0.40, -0.16])
 PICKUP_LIFT_M = 0.10
 SHELF_BOX_FRICTION = shelf_push.BOX_FRICTION
 SHELF_HAND_CLEARANCE_M = 0.09  # hand half-width (5.3 cm) plus margin above the box top
+SHELF_APPROACH_CLEARANCE_M = 0.08  # beside the box face before contact: the hand half-thickness (3.3 cm) plus a
+# margin for a lagging hand (at 5 cm, teacher episodes landed the hand on the box top and fell)
 
 
 def min_jerk(start: np.ndarray, end: np.ndarray, duration_s: float) -> PositionPath:
@@ -144,7 +146,7 @@ def shelf_plan(robot: TrajOptRobot, params: ShelfPushParams, force_n: float) -> 
     box = np.array([*(shelf_push.BOX_NOMINAL_XY_M + [params.box_offset_x_m, params.box_offset_y_m]),
                     shelf_push.BOARD_TOP_Z_M + half[2]])
     touch = box + [0.0, half[1], 0.0]
-    pre = touch + [0.0, 0.05, 0.04]
+    pre = touch + [0.0, SHELF_APPROACH_CLEARANCE_M, 0.04]
     at_wall = touch + [0.0, shelf_push.RIGHT_WALL.inner_y_m + half[1] - box[1], 0.0]
     push_force = np.array([0.0, SHELF_BOX_FRICTION * params.box_mass_kg * GRAVITY_M_S2, 0.0])
     axis = np.array([0.0, 1.0, 0.0])

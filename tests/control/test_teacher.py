@@ -96,7 +96,7 @@ def test_dagger_labels_are_the_teachers_actions_on_the_students_own_states(libra
     env = ForceTrackingEnv("box_pickup", library, Variant.FCT, 2, EVALUATION, seed=0, trajectories=np.arange(2))
     twin = ForceTrackingEnv("box_pickup", library, Variant.FCT, 2, EVALUATION, seed=0, trajectories=np.arange(2))
     try:
-        visited, labels = collect_dagger_round(env, zero_student, 0.0, torch.Generator().manual_seed(0))
+        visited, labels = collect_dagger_round(env, zero_student, 0.0, 0.0, torch.Generator().manual_seed(0))
         twin.reset_all()
         expected = []
         for _ in range(twin.max_episode_length):
