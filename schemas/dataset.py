@@ -8,6 +8,7 @@ force references, exactly what the FCT controller consumes.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -115,6 +116,9 @@ class RolloutConfig(BaseModel):
     episodes: int = Field(12, ge=1, description="episodes per skill, balanced over the force bands")
     episodes_per_shard: int = Field(4, ge=1, description="episodes per shard (one Prefect task and artifact each)")
     simulations_per_batch: int = Field(4, ge=1, description="episodes of a shard simulated at once")
+    recorder: Literal["FCT", "teacher"] = Field("FCT", description=(
+        "the controller that records the demonstrations: the deployable FCT student (the paper's), or the privileged "
+        "feedback teacher it is distilled from (for presets whose student does not yet complete the tasks)"))
     max_attempts: int = Field(3, ge=1, description=(
         "attempts per planned episode (slot): a failed attempt is retried with a new seed and another trajectory of "
         "the same force band; only successful episodes are released, a slot out of attempts is reported"))

@@ -39,6 +39,9 @@ _PAPER_FORCES = tuple(f / 2 for f in range(1, 41))
 # CPU presets: DAgger from the privileged teacher. PPO fine-tuning stays available (``iterations``) but no preset
 # uses it: no committed command shows it helping at these sample budgets (smoke runs two iterations to test it).
 _FINE_TUNE_STD = 0.1
+# The CPU presets record their releases with the privileged teacher: `make factory` with the local FCT students as
+# recorders released 2 of 12 wipe and 0 of 12 shelf episodes after 3 attempts each (their closed-loop force error in
+# training was 6-8 N, the teacher's 0.7 N). The FCT students are still trained, evaluated and shipped in provenance.
 _SHELF_POSITIONS = tuple((dx, dy) for dx in (-0.02, 0.0, 0.02) for dy in (-0.03, 0.0, 0.03)) + ((0.03, 0.03),)
 
 # bench: DAgger alone (the best of 3 rounds by closed-loop force error). With the earlier open-loop TO expert, 10
@@ -54,14 +57,14 @@ PRESETS: dict[str, Preset] = {
     ), fct_training=PPOSettings(num_envs=4, iterations=2, num_steps_per_env=8, hidden_dims=(32, 32),
                                 num_learning_epochs=1, num_mini_batches=1, imitation_rounds=1, imitation_epochs=2,
                                 init_noise_std=_FINE_TUNE_STD),
-        rollouts=RolloutConfig(episodes=2, episodes_per_shard=2, simulations_per_batch=2),
+        rollouts=RolloutConfig(episodes=2, episodes_per_shard=2, simulations_per_batch=2, recorder="teacher"),
         release=ReleaseConfig(name="g1-force-smoke")),
     "local": Preset(name="local", to_generation=_to(
         WipeGrid(forces_n=_LOCAL_FORCES, table_heights_m=(0.66, 0.67, 0.68)),
         ShelfPushGrid(forces_n=_LOCAL_FORCES, box_offsets_m=((0.0, 0.0), (0.03, 0.0), (0.0, 0.03), (-0.02, -0.02))),
         BoxPickupGrid(forces_n=(3.0, *_LOCAL_FORCES[1:]), box_offsets_m=((0.0, 0.0), (0.02, 0.02))),
     ), fct_training=PPOSettings(num_envs=64, iterations=0, imitation_rounds=2, imitation_epochs=10),
-        rollouts=RolloutConfig(episodes=12, episodes_per_shard=6, simulations_per_batch=6),
+        rollouts=RolloutConfig(episodes=12, episodes_per_shard=6, simulations_per_batch=6, recorder="teacher"),
         release=ReleaseConfig(name="g1-force-local")),
     "bench": Preset(name="bench", to_generation=_to(
         WipeGrid(forces_n=_BENCH_FORCES, table_heights_m=(0.66, 0.67, 0.68), stroke_angles_deg=(-20.0, 0.0, 20.0)),
@@ -69,7 +72,7 @@ PRESETS: dict[str, Preset] = {
         BoxPickupGrid(forces_n=(3.0, *_BENCH_FORCES[4:]),
                       box_offsets_m=((0.0, 0.0), (0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02))),
     ), fct_training=_BENCH_TRAINING,
-        rollouts=RolloutConfig(episodes=30, episodes_per_shard=5, simulations_per_batch=5),
+        rollouts=RolloutConfig(episodes=30, episodes_per_shard=5, simulations_per_batch=5, recorder="teacher"),
         release=ReleaseConfig(name="g1-force-bench")),
     "paper": Preset(name="paper", to_generation=_to(
         WipeGrid(forces_n=_PAPER_FORCES, table_heights_m=(0.66, 0.665, 0.67, 0.675, 0.68),

@@ -85,6 +85,9 @@ def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, lib
                 (out / "mcap").mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(source, out / "mcap" / f"episode_{index:06d}.mcap")
                 episodes.append({"episode_index": index, **ep, "shard": ref.digest})
+    if not episodes:
+        raise ValueError(f"no successful episode to release: every planned episode ran out of attempts "
+                         f"(yield per skill: {release_quality(attempts)['skills']})")
     aggregate(roots, [f"opt2vla/shard-{k}" for k in range(len(roots))], out / "lerobot", repo_id)
     export_v21(out / "lerobot", out / "gr00t", LAYOUT.modality(), repo_id)
     validation = validate_v21_export(out / "gr00t", out / "lerobot", repo_id, tmp / "validation")

@@ -12,7 +12,7 @@ from pathlib import Path
 import torch
 from prefect import task
 
-from opt2vla.control.rollout import policy_actor
+from opt2vla.control.rollout import policy_actor, teacher_actor
 from opt2vla.provenance import ROLLOUT_PACKAGES, code_version
 from opt2vla.rollouts.recorder import EpisodeSpec
 from opt2vla.rollouts.shard import record_shard
@@ -27,7 +27,7 @@ STAGE = "rollouts"
 def _config(skill: str, shard: int, specs: list[EpisodeSpec], config: RolloutConfig) -> dict:
     return {"skill": skill, "shard": shard, "episodes": [vars(s) for s in specs],
             "simulations_per_batch": config.simulations_per_batch, "seed": config.seed,
-            "max_attempts": config.max_attempts}
+            "max_attempts": config.max_attempts, "recorder": config.recorder}
 
 
 def _upstream(library: ArtifactRef, controller: ArtifactRef) -> dict[str, str]:
@@ -63,11 +63,12 @@ def record_rollout_shard(skill: str, shard: int, specs: list[EpisodeSpec], confi
         folder = Path(tmp)
         store.get_file(f"{controller.key_prefix}policy.pt", folder / "inputs" / "policy.pt")
         references = load_library(library)
-        policy = torch.jit.load(str(folder / "inputs" / "policy.pt"))
+        act = (teacher_actor if config.recorder == "teacher"
+               else policy_actor(torch.jit.load(str(folder / "inputs" / "policy.pt"))))
         summaries, attempts = record_shard(
-            skill, shard, specs, references, policy_actor(policy), config.simulations_per_batch, config.seed,
-            folder / "shard", config.max_attempts,
-            metadata={"controller": controller.digest, "library": library.digest})
+            skill, shard, specs, references, act, config.simulations_per_batch, config.seed, folder / "shard",
+            config.max_attempts, metadata={"recorder": config.recorder, "controller": controller.digest,
+                                           "library": library.digest})
         with write_artifact(store, stage=STAGE, code_version=code_version(*ROLLOUT_PACKAGES),
                             config=_config(skill, shard, specs, config), seed=config.seed,
                             upstream=_upstream(library, controller), digest=digest) as writer:

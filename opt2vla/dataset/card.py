@@ -35,6 +35,11 @@ def plot_force_by_band(episodes: list[dict], out: Path) -> Path:
     return out
 
 
+RECORDERS = {"FCT": "the force-conditioned FCT controllers",
+             "teacher": ("the privileged feedback teacher (the TO reference with palm-position and contact-force "
+                         "feedback; the controller the FCT students are distilled from)")}
+
+
 def _percent(value: float | None) -> str:
     return "n/a" if value is None else f"{100 * value:.0f} %"
 
@@ -57,6 +62,7 @@ def dataset_card(name: str, repo_id: str, episodes: list[dict], features: dict, 
                   for skill, s in sorted(quality["skills"].items())
                   for band, q in [*s["bands"].items(), ("all", s)]]
     exhausted = {skill: s["exhausted_slots"] for skill, s in quality["skills"].items() if s["exhausted_slots"]}
+    recorded_by = " and ".join(RECORDERS[r] for r in sorted({e.get("recorder", "FCT") for e in episodes}))
     schema_rows = [[f"`{k}`", v["dtype"], "x".join(map(str, v["shape"])),
                     ", ".join(v["names"][:4]) + (" ..." if len(v["names"]) > 4 else "")]
                    for k, v in features.items()]
@@ -64,8 +70,8 @@ def dataset_card(name: str, repo_id: str, episodes: list[dict], features: dict, 
     return f"""# {name}
 
 Force-aware whole-body manipulation by a simulated Unitree G1 (MuJoCo): {len(episodes)} episodes, {frames} frames at
-{DATASET_FPS} Hz, recorded from force-conditioned controllers (FCT) tracking whole-body trajectory-optimization
-references under commanded palm forces. Each episode's language prompt names its force band.
+{DATASET_FPS} Hz, recorded by {recorded_by} tracking whole-body trajectory-optimization references under commanded
+palm forces. Each episode's language prompt names its force band.
 
 Formats: `lerobot/` (LeRobot v3.0), `gr00t/` (LeRobot v2.1 with `meta/modality.json`, for GR00T), `mcap/` (one
 MCAP log per episode at 200 Hz for Foxglove), `meta/episodes.jsonl` (per-episode metadata), `provenance/` (the TO
