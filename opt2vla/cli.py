@@ -541,12 +541,16 @@ def eval_forces(
     s3_endpoint_url: EndpointOption = None,
     out: Annotated[Path | None, typer.Option(help="output folder; default results/eval-PRESET")] = None,
     seed: Annotated[int, typer.Option(help="evaluation seed (reset noise)")] = 0,
+    students: Annotated[bool, typer.Option(help=(
+        "evaluate the trained MO/FC/FCT students (they must exist); --no-students: only the open-loop replay and "
+        "the teacher, which need no training"))] = True,
 ) -> None:
-    """Force tracking of the preset's trained controllers (the paper's Table I): every library trajectory once with
-    the controller in the loop and only the reset noise; prints the table and writes JSON, markdown and figures."""
+    """Force tracking and task success (the paper's Table I with a success column): every library trajectory once
+    with the controller in the loop and only the reset noise, for the open-loop TO replay, the privileged teacher and
+    the preset's trained students; prints the table and writes JSON, markdown and figures."""
     from tasks.force_evaluation import evaluate_preset
 
-    variants = _checked_variants(variant)
+    variants = _checked_variants(variant) if students else []
     out_dir = check_writable(out or Path("results") / f"eval-{preset}", folder=True, what="the output folder")
     skills, url = _checked_stage_inputs(skill, preset, store, s3_endpoint_url)
     command = "opt2vla " + " ".join(sys.argv[1:])
