@@ -22,8 +22,8 @@ def test_chest_camera_sees_the_table_and_its_appearance():
     white, wood = _chest_image(WipeParams(appearance=0)), _chest_image(WipeParams(appearance=2))
     assert white.shape == (240, 320, 3) and white.dtype == np.uint8
     assert white.std() > 10  # not a blank frame
-    # the table fills the upper middle of the chest view: bright when white, brown (red > blue) when wood
-    patch = (slice(40, 100), slice(120, 200))
+    # the table fills the middle of the chest view: bright when white, brown (red > blue) when wood
+    patch = (slice(100, 160), slice(120, 200))
     assert white[patch].mean() > 180
     assert wood[patch][..., 0].mean() > wood[patch][..., 2].mean() + 30
 
