@@ -544,6 +544,9 @@ def eval_forces(
     students: Annotated[bool, typer.Option(help=(
         "evaluate the trained MO/FC/FCT students (they must exist); --no-students: only the open-loop replay and "
         "the teacher, which need no training"))] = True,
+    training_randomization: Annotated[bool, typer.Option(help=(
+        "evaluate under the training domain randomization (observation noise, action delay, gains, motor strength, "
+        "gravity, table height) instead of the evaluation protocol's reset noise only"))] = False,
 ) -> None:
     """Force tracking and task success (the paper's Table I with a success column): every library trajectory once
     with the controller in the loop and only the reset noise, for the open-loop TO replay, the privileged teacher and
@@ -554,7 +557,8 @@ def eval_forces(
     out_dir = check_writable(out or Path("results") / f"eval-{preset}", folder=True, what="the output folder")
     skills, url = _checked_stage_inputs(skill, preset, store, s3_endpoint_url)
     command = "opt2vla " + " ".join(sys.argv[1:])
-    evaluate_preset(preset, url, skills, variants, out_dir, seed=seed, command=command)
+    evaluate_preset(preset, url, skills, variants, out_dir, seed=seed, command=command,
+                    training_randomization=training_randomization)
     print((out_dir / "force_tracking.md").read_text())
     console.print(f"written to {out_dir}/: force_tracking.json, force_tracking.md, figures, provenance.json")
 
