@@ -42,6 +42,12 @@ def test_release_on_s3_lists_pulls_loads_and_verifies(prefect_api, s3_server, tm
     assert {p.name for p in dest.iterdir()} >= {"lerobot", "gr00t", "mcap", "README.md", "meta", "provenance"}
     assert json.loads((dest / "gr00t/meta/info.json").read_text())["codebase_version"] == "v2.1"
     assert (dest / "gr00t/meta/modality.json").is_file() and len(list((dest / "mcap").glob("*.mcap"))) == 2
+    episodes = [json.loads(line) for line in (dest / "meta/episodes.jsonl").read_text().splitlines()]
+    assert all(e["success"] and e["recorder"] == "teacher" for e in episodes)  # success-gated, smoke's recorder
+    quality = json.loads((dest / "meta/quality.json").read_text())
+    info = json.loads(_run(["dataset", "info", "g1-force-smoke", "--json", *args], env).stdout)
+    assert quality["episodes"] == info["episodes"] == 2 and info["skills"] == quality["skills"]
+    assert 0 < quality["skills"]["box_pickup"]["yield"] <= 1 and quality["skills"]["box_pickup"]["episodes"] == 2
 
     from opt2vla.dataset.lerobot_writer import load
 
