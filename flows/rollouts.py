@@ -1,5 +1,6 @@
-"""Flow ``rollouts``: each skill's episode plan recorded by its FCT controller, one Prefect task per shard, mapped on
-two worker processes; shards whose artifact exists are not recorded again."""
+"""Flow ``rollouts``: each skill's episode plan recorded, success-gated, by the preset's recorder (the FCT controller
+or the privileged teacher; the FCT controller is trained either way and travels in the release's provenance), one
+Prefect task per shard, mapped on two worker processes; shards whose artifact exists are not recorded again."""
 
 from __future__ import annotations
 
