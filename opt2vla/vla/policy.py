@@ -1,0 +1,283 @@
+"""The torque-aware VLA planner as a LeRobot policy: frozen encoders, trainable connectors, and LeRobot's own
+GR00T N1.5 flow-matching action model.
+
+What is GR00T's and what is ours:
+
+* the action model is ``lerobot.policies.groot``'s :class:`FlowmatchingActionHead` unchanged (its backbone-output
+  LayerNorm and self-attention, the state encoder, the cross-attention DiT, Beta(1.5, 1) time sampling, Euler steps
+  at inference), fed with our own backbone tokens instead of the Eagle VLM's;
+* connectors: one linear projection per encoder (vision tokens, text tokens) into the action model's width;
+* the dedicated torque token (C6-C8) is composed into the head, not re-implemented: its state encoder is wrapped
+  by :class:`StateAndTorqueEncoder`, which encodes the kinematic history with GR00T's category-specific MLP and the
+  torque history with a separate MLP, returning two tokens where GR00T returns one, so the head's sequence becomes
+  (state, torque, future tokens, actions);
+* the auxiliary head (C1, C3, C5, C7, C8) reads the DiT's output at the action tokens (captured by a forward hook,
+  the head's ``forward`` returns only its loss) and predicts the future measured arm torques over the chunk, loss
+  weight 0.1, training only.
+
+The DiT and the backbone self-attention attend to every backbone token (they take no mask), so prompts are padded
+with zero tokens to a fixed length.
+
+Normalization statistics (mean/std of state and action, from the release's ``meta/stats.json``) are buffers of the
+policy, saved with its weights. The frozen encoders of the T-H variants are not saved (they are rebuilt from the
+installed wheels); C8's trained encoders are.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
+from lerobot.optim.optimizers import AdamWConfig
+from lerobot.policies.pretrained import PreTrainedPolicy
+from torch import nn
+
+from opt2vla.vla.encoders import TEXT_DIM, VISION_DIM, TextEncoder, VisionEncoder
+from schemas.dataset import CAMERA_KEY
+from schemas.vla import AUX_LOSS_WEIGHT, CHUNK, TorqueInput, variant_spec
+
+POLICY_TYPE = "opt2vla_vla"
+STATE_KEY = "observation.state"
+VISION_TOKENS_KEY = "observation.vision_tokens"
+TEXT_TOKENS_KEY = "observation.text_tokens"
+ACTION_DIM = 14
+STATE_DIM = 78
+STD_FLOOR = 1e-3
+
+
+@PreTrainedConfig.register_subclass(POLICY_TYPE)
+@dataclass
+class Opt2VlaConfig(PreTrainedConfig):
+    """A variant of Table II (``variant``) and the sizes of its trainable parts (see ``schemas.vla``)."""
+
+    variant: str = "C7"
+    torque_columns: list[int] = field(default_factory=lambda: list(range(64, 78)))
+    width: int = 256
+    heads: int = 4
+    dit_layers: int = 4
+    backbone_attention_layers: int = 1
+    inference_steps: int = 4
+    future_tokens: int = 4
+    image_size: list[int] = field(default_factory=lambda: [128, 160])
+    vision_grid: list[int] = field(default_factory=lambda: [2, 2])
+    text_tokens: int = 16
+    learning_rate: float = 3e-4
+    weight_decay: float = 1e-5
+    normalization_mapping: dict[str, NormalizationMode] = field(default_factory=lambda: {
+        "STATE": NormalizationMode.MEAN_STD, "ACTION": NormalizationMode.MEAN_STD})
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.spec = variant_spec(self.variant)
+        if self.width % self.heads:
+            raise ValueError(f"width {self.width} is not a multiple of heads {self.heads}")
+        if not self.input_features:
+            self.input_features = {STATE_KEY: PolicyFeature(FeatureType.STATE, (STATE_DIM,)),
+                                   CAMERA_KEY: PolicyFeature(FeatureType.VISUAL, (3, 240, 320))}
+        if not self.output_features:
+            self.output_features = {"action": PolicyFeature(FeatureType.ACTION, (ACTION_DIM,))}
+
+    @property
+    def observation_delta_indices(self) -> list[int]:
+        from opt2vla.vla.samples import history_deltas
+
+        return history_deltas(self.spec.history).tolist()
+
+    @property
+    def action_delta_indices(self) -> list[int]:
+        return list(range(CHUNK))
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None
+
+    def get_optimizer_preset(self) -> AdamWConfig:
+        return AdamWConfig(lr=self.learning_rate, weight_decay=self.weight_decay)
+
+    def get_scheduler_preset(self) -> None:
+        return None
+
+    def validate_features(self) -> None:
+        if STATE_KEY not in self.input_features:
+            raise ValueError(f"the planner needs {STATE_KEY!r} among the input features")
+
+    @property
+    def kinematic_columns(self) -> list[int]:
+        return [i for i in range(STATE_DIM) if i not in set(self.torque_columns)]
+
+    def state_widths(self) -> tuple[int, int]:
+        """(width of the vector GR00T's state encoder reads, width of the torque token's input; 0 without one)."""
+        spec, n_kin, n_tau = self.spec, STATE_DIM - len(self.torque_columns), len(self.torque_columns)
+        if spec.torque == TorqueInput.NONE:
+            return n_kin * spec.history, 0
+        if spec.torque == TorqueInput.STATE:
+            return STATE_DIM * spec.history, 0
+        return n_kin * spec.history, n_tau * spec.history
+
+
+class StateAndTorqueEncoder(nn.Module):
+    """GR00T's state encoder plus a dedicated torque encoder: (B, 1, kin + tau) -> (B, 2, width)."""
+
+    def __init__(self, state_encoder: nn.Module, kinematic_width: int, torque_width: int, width: int):
+        super().__init__()
+        self.state_encoder = state_encoder
+        self.kinematic_width = kinematic_width
+        self.torque_encoder = nn.Sequential(nn.Linear(torque_width, width), nn.SiLU(), nn.Linear(width, width))
+
+    def forward(self, x: torch.Tensor, cat_ids: torch.Tensor) -> torch.Tensor:
+        state = self.state_encoder(x[..., :self.kinematic_width], cat_ids)
+        return torch.cat([state, self.torque_encoder(x[..., self.kinematic_width:])], dim=1)
+
+
+def _action_head(config: Opt2VlaConfig):
+    from lerobot.policies.groot.action_head.flow_matching_action_head import (
+        FlowmatchingActionHead,
+        FlowmatchingActionHeadConfig,
+    )
+
+    kinematic_width, torque_width = config.state_widths()
+    head_dim = config.width // config.heads
+    head_config = FlowmatchingActionHeadConfig(
+        add_pos_embed=True, action_dim=ACTION_DIM, action_horizon=CHUNK, max_state_dim=kinematic_width,
+        input_embedding_dim=config.width, backbone_embedding_dim=config.width, hidden_size=config.width,
+        max_num_embodiments=1, num_target_vision_tokens=config.future_tokens,
+        num_inference_timesteps=config.inference_steps, max_seq_len=CHUNK, use_vlln=True,
+        diffusion_model_cfg={"num_attention_heads": config.heads, "attention_head_dim": head_dim,
+                             "output_dim": config.width, "num_layers": config.dit_layers, "dropout": 0.0,
+                             "final_dropout": False, "cross_attention_dim": config.width},
+        vl_self_attention_cfg={"num_attention_heads": config.heads, "attention_head_dim": head_dim,
+                               "num_layers": config.backbone_attention_layers, "dropout": 0.0,
+                               "final_dropout": False})
+    with contextlib.redirect_stdout(io.StringIO()):  # the head prints its parameter counts
+        head = FlowmatchingActionHead(head_config)
+    if torque_width:
+        head.state_encoder = StateAndTorqueEncoder(head.state_encoder, kinematic_width, torque_width, config.width)
+    return head
+
+
+class Opt2VlaPolicy(PreTrainedPolicy):
+    config_class = Opt2VlaConfig
+    name = POLICY_TYPE
+
+    def __init__(self, config: Opt2VlaConfig, stats: dict[str, dict[str, np.ndarray]] | None = None):
+        super().__init__(config)
+        self.config = config
+        self.spec = config.spec
+        self.vision_proj = nn.Linear(VISION_DIM, config.width)
+        self.text_proj = nn.Linear(TEXT_DIM, config.width)
+        self.head = _action_head(config)
+        n_tau = len(config.torque_columns)
+        self.aux_head = nn.Linear(config.width, n_tau) if self.spec.aux else None
+        self._dit_output: torch.Tensor | None = None
+        self.head.model.register_forward_hook(self._keep_dit_output)
+        for key, dim in ((STATE_KEY, STATE_DIM), ("action", ACTION_DIM)):
+            mean = torch.zeros(dim) if stats is None else torch.as_tensor(stats[key]["mean"], dtype=torch.float32)
+            std = torch.ones(dim) if stats is None else torch.as_tensor(stats[key]["std"], dtype=torch.float32)
+            self.register_buffer(f"{key.replace('.', '_')}_mean", mean.reshape(dim))
+            self.register_buffer(f"{key.replace('.', '_')}_std", std.reshape(dim).clamp_min(STD_FLOOR))
+        self._encoders: dict[str, nn.Module] = {}
+        if self.spec.train_backbone:
+            self.vision_encoder, self.text_encoder = self._build_encoders()
+        self._queue: deque[torch.Tensor] = deque(maxlen=CHUNK)
+
+    # --- encoders ---------------------------------------------------------------------------------------------
+    def _build_encoders(self) -> tuple[VisionEncoder, TextEncoder]:
+        c = self.config
+        return VisionEncoder(tuple(c.image_size), tuple(c.vision_grid)), TextEncoder(c.text_tokens)
+
+    def encoders(self) -> tuple[VisionEncoder, TextEncoder]:
+        """The encoders (trained submodules in C8; frozen, built on first use and never saved, otherwise)."""
+        if self.spec.train_backbone:
+            return self.vision_encoder, self.text_encoder
+        if not self._encoders:
+            vision, text = self._build_encoders()
+            self._encoders = {"vision": vision.eval().requires_grad_(False),
+                              "text": text.eval().requires_grad_(False)}
+        return self._encoders["vision"], self._encoders["text"]
+
+    def _tokens(self, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        """Vision and text tokens: the cached features when the batch has them, else the encoders' outputs."""
+        if VISION_TOKENS_KEY in batch and TEXT_TOKENS_KEY in batch:
+            return batch[VISION_TOKENS_KEY], batch[TEXT_TOKENS_KEY]
+        vision, text = self.encoders()
+        with torch.set_grad_enabled(self.spec.train_backbone and self.training):
+            return vision(batch[CAMERA_KEY]), text(list(batch["task"]))
+
+    # --- the action model's inputs ----------------------------------------------------------------------------
+    def _keep_dit_output(self, _module, _inputs, output) -> None:
+        self._dit_output = output
+
+    def _normalize(self, x: torch.Tensor, key: str) -> torch.Tensor:
+        prefix = key.replace(".", "_")
+        return (x - getattr(self, f"{prefix}_mean")) / getattr(self, f"{prefix}_std")
+
+    def _state_vector(self, state: torch.Tensor) -> torch.Tensor:
+        """(B, H, 78) raw history -> (B, 1, width) the head's state input, as the variant reads it."""
+        s = self._normalize(state[:, -self.spec.history:], STATE_KEY)
+        kin = s[..., self.config.kinematic_columns].flatten(1)
+        if self.spec.torque == TorqueInput.NONE:
+            return kin[:, None]
+        if self.spec.torque == TorqueInput.STATE:
+            return s.flatten(1)[:, None]
+        return torch.cat([kin, s[..., self.config.torque_columns].flatten(1)], dim=1)[:, None]
+
+    def _inputs(self, batch: dict):
+        from transformers.feature_extraction_utils import BatchFeature
+
+        vision, text = self._tokens(batch)
+        tokens = torch.cat([self.vision_proj(vision.float()), self.text_proj(text.float())], dim=1)
+        state = self._state_vector(batch[STATE_KEY].float())
+        ids = torch.zeros(len(state), dtype=torch.long, device=state.device)
+        backbone = BatchFeature(data={"backbone_features": tokens,
+                                      "backbone_attention_mask": torch.ones(tokens.shape[:2], dtype=torch.bool)})
+        return backbone, {"state": state, "embodiment_id": ids}
+
+    # --- LeRobot's policy interface ---------------------------------------------------------------------------
+    def get_optim_params(self) -> list[nn.Parameter]:
+        return [p for p in self.parameters() if p.requires_grad]
+
+    def reset(self) -> None:
+        self._queue.clear()
+
+    def forward(self, batch: dict) -> tuple[torch.Tensor, dict]:
+        """Flow-matching loss (+ 0.1 x future-torque loss for the aux variants) on one batch."""
+        from transformers.feature_extraction_utils import BatchFeature
+
+        backbone, action_input = self._inputs(batch)
+        action = self._normalize(batch["action"].float(), "action")
+        mask = (~batch["action_is_pad"])[..., None].expand_as(action).float()
+        flow = self.head(backbone, BatchFeature(data={**action_input, "action": action, "action_mask": mask}))["loss"]
+        info = {"flow_loss": flow.item()}
+        loss = flow
+        if self.aux_head is not None:
+            predicted = self.aux_head(self._dit_output[:, -CHUNK:])
+            columns = self.config.torque_columns
+            target = (batch["future_torque"].float() - self.observation_state_mean[columns]) / \
+                self.observation_state_std[columns]
+            keep = (~batch["future_torque_is_pad"])[..., None].float()
+            aux = ((predicted - target) ** 2 * keep).sum() / (keep.sum() * len(columns)).clamp_min(1.0)
+            info["aux_loss"] = aux.item()
+            loss = loss + AUX_LOSS_WEIGHT * aux
+        return loss, info
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict, **kwargs) -> torch.Tensor:
+        """(B, 16, 14) future actions in dataset units (end-effector targets in m, force references in N)."""
+        from transformers.feature_extraction_utils import BatchFeature
+
+        backbone, action_input = self._inputs(batch)
+        chunk = self.head.get_action(backbone, BatchFeature(data=action_input))["action_pred"]
+        return chunk * self.action_std + self.action_mean
+
+    @torch.no_grad()
+    def select_action(self, batch: dict, **kwargs) -> torch.Tensor:
+        """The next action (B, 14), predicting a new chunk when the queued one is used up."""
+        if not self._queue:
+            self._queue.extend(self.predict_action_chunk(batch).transpose(0, 1))
+        return self._queue.popleft()

@@ -1,0 +1,155 @@
+"""Fine-tune one planner variant on a release's cached features, with validation curves and offline metrics.
+
+Offline metrics (a cheap pre-screen before the closed loop), on the held-out episodes, from the first step of each
+predicted chunk: the end-effector target error (cm, mean over the four targets), the force-reference MAE (N, over
+the skill's evaluated hands), and the share of episodes whose mean predicted force over the command-active frames
+(reference above 0.5 N) lies in the prompt's scoring band for every evaluated hand.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from rich.progress import track  # noqa: E402
+
+from opt2vla.skills.success import CONTACT_THRESHOLD_N, EVALUATED_HANDS  # noqa: E402
+from opt2vla.vla.features import ReleaseFeatures  # noqa: E402
+from opt2vla.vla.policy import Opt2VlaConfig, Opt2VlaPolicy  # noqa: E402
+from opt2vla.vla.samples import ReleaseTable, in_scoring_band, make_batch, split_episodes  # noqa: E402
+from schemas.vla import VlaTrainingConfig, variant_spec  # noqa: E402
+
+EE_DIMS = slice(0, 12)
+FORCE_DIMS = slice(12, 14)
+OFFLINE_STRIDE = 5
+"""Validation frames scored per episode: every 5th (10 Hz), enough for episode means at a fifth of the cost."""
+GRAD_CLIP_NORM = 10.0
+VALIDATION_BATCH = 64
+
+
+@dataclass(frozen=True)
+class TrainedVariant:
+    policy: Opt2VlaPolicy
+    curves: dict[str, list[float]]
+    offline: dict[str, float]
+    validation_episodes: list[int]
+
+
+def policy_config(variant: str, table: ReleaseTable, config: VlaTrainingConfig) -> Opt2VlaConfig:
+    m = config.model
+    return Opt2VlaConfig(variant=variant, device="cpu", torque_columns=table.torque_columns.tolist(), width=m.width,
+                         heads=m.heads, dit_layers=m.dit_layers, backbone_attention_layers=m.backbone_attention_layers,
+                         inference_steps=m.inference_steps, image_size=list(m.image_size),
+                         vision_grid=list(m.vision_tokens), text_tokens=m.text_tokens,
+                         learning_rate=config.learning_rate, weight_decay=config.weight_decay)
+
+
+def _rows_of(table: ReleaseTable, episodes: np.ndarray) -> np.ndarray:
+    return np.flatnonzero(np.isin(table.episode, episodes))
+
+
+@torch.no_grad()
+def _validation_loss(policy: Opt2VlaPolicy, table: ReleaseTable, features: ReleaseFeatures, rows: np.ndarray,
+                     seed: int) -> float:
+    """The flow loss on fixed validation rows with fixed noise (the RNG state is restored afterwards)."""
+    state = torch.random.get_rng_state()
+    torch.manual_seed(seed)
+    policy.eval()
+    losses = [policy(make_batch(table, features, rows[i:i + VALIDATION_BATCH], policy.spec))[0].item()
+              for i in range(0, len(rows), VALIDATION_BATCH)]
+    policy.train()
+    torch.random.set_rng_state(state)
+    return float(np.mean(losses))
+
+
+@torch.no_grad()
+def offline_metrics(policy: Opt2VlaPolicy, table: ReleaseTable, features: ReleaseFeatures,
+                    episodes: np.ndarray, seed: int) -> dict[str, float]:
+    """First-chunk-step errors on ``episodes`` (see the module docstring)."""
+    torch.manual_seed(seed)
+    policy.eval()
+    ee_errors, force_errors, agree = [], [], []
+    by_index = {e["episode_index"]: e for e in table.episodes}
+    for episode in episodes:
+        rows = _rows_of(table, np.array([episode]))[::OFFLINE_STRIDE]
+        batch = make_batch(table, features, rows, policy.spec)
+        predicted = policy.predict_action_chunk(batch)[:, 0].numpy()
+        true = table.action[rows]
+        record = by_index[int(episode)]
+        hands = EVALUATED_HANDS[record["skill"]]
+        ee = np.linalg.norm((predicted[:, EE_DIMS] - true[:, EE_DIMS]).reshape(len(rows), 4, 3), axis=-1)
+        ee_errors.append(100.0 * ee.mean())
+        forces, true_forces = predicted[:, FORCE_DIMS][:, hands], true[:, FORCE_DIMS][:, hands]
+        force_errors.append(float(np.abs(forces - true_forces).mean()))
+        active = true_forces.max(axis=1) > CONTACT_THRESHOLD_N
+        means = forces[active].mean(axis=0) if active.any() else np.zeros(len(hands))
+        agree.append(all(in_scoring_band(float(m), record["band"]) for m in means))
+    return {"ee_error_cm": float(np.mean(ee_errors)), "force_mae_n": float(np.mean(force_errors)),
+            "band_agreement": float(np.mean(agree)), "validation_episodes": len(episodes)}
+
+
+def train_variant(table: ReleaseTable, features: ReleaseFeatures, variant: str,
+                  config: VlaTrainingConfig) -> TrainedVariant:
+    """``config.steps`` AdamW steps of batch ``config.batch_size`` on the training episodes (seeded)."""
+    spec = variant_spec(variant)
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    train_episodes, val_episodes = split_episodes(table, config.validation_fraction, config.seed)
+    train_rows, val_rows = _rows_of(table, train_episodes), _rows_of(table, val_episodes)
+    val_subset = val_rows[rng.permutation(len(val_rows))[:4 * VALIDATION_BATCH]] if len(val_rows) else val_rows
+    policy = Opt2VlaPolicy(policy_config(variant, table, config), stats=table.stats)
+    policy.train()
+    optimizer = policy.config.get_optimizer_preset().build(policy.get_optim_params())
+    curves: dict[str, list[float]] = {"step": [], "flow_loss": [], "aux_loss": [], "validation_step": [],
+                                      "validation_flow_loss": []}
+    for step in track(range(1, config.steps + 1), description=f"VLA {variant}"):
+        rows = train_rows[rng.integers(0, len(train_rows), config.batch_size)]
+        loss, info = policy(make_batch(table, features, rows, spec))
+        optimizer.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(policy.get_optim_params(), GRAD_CLIP_NORM)
+        optimizer.step()
+        curves["step"].append(step)
+        curves["flow_loss"].append(info["flow_loss"])
+        if "aux_loss" in info:
+            curves["aux_loss"].append(info["aux_loss"])
+        if len(val_subset) and (step % config.eval_every == 0 or step == config.steps):
+            curves["validation_step"].append(step)
+            curves["validation_flow_loss"].append(_validation_loss(policy, table, features, val_subset,
+                                                                   config.seed))
+    offline = offline_metrics(policy, table, features, val_episodes, config.seed) if len(val_episodes) else {}
+    return TrainedVariant(policy, curves, offline, val_episodes.tolist())
+
+
+def plot_curves(curves: dict[str, list[float]], title: str, out: Path) -> Path:
+    """Training flow loss (and the aux loss) per step, with the validation flow loss."""
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(curves["step"], curves["flow_loss"], lw=0.8, label="flow loss (train)")
+    if curves["aux_loss"]:
+        ax.plot(curves["step"], curves["aux_loss"], lw=0.8, label="future-torque loss (train)")
+    if curves["validation_flow_loss"]:
+        ax.plot(curves["validation_step"], curves["validation_flow_loss"], marker="o", label="flow loss (validation)")
+    ax.set(xlabel="training step", ylabel="loss", title=title, yscale="log")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
+def save_trained(trained: TrainedVariant, variant: str, out: Path) -> Path:
+    """``out/policy`` (``save_pretrained``), ``curves.json``, ``curves.png``, ``offline.json``."""
+    out.mkdir(parents=True, exist_ok=True)
+    trained.policy.save_pretrained(out / "policy")
+    (out / "curves.json").write_text(json.dumps(trained.curves))
+    plot_curves(trained.curves, f"VLA {variant}", out / "curves.png")
+    (out / "offline.json").write_text(json.dumps({**trained.offline,
+                                                  "validation_episode_indices": trained.validation_episodes}))
+    return out

@@ -1,0 +1,82 @@
+"""The VLA planner's variants (the paper's Table II, C0-C8) and training settings."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from schemas.errors import ConfigError
+
+
+class TorqueInput(StrEnum):
+    NONE = "none"
+    STATE = "state"  # concatenated to the state vector, through GR00T's state encoder
+    TOKEN = "token"  # a dedicated torque encoder: one extra token in the action model's sequence
+
+
+@dataclass(frozen=True)
+class VariantSpec:
+    """One row of Table II: state-history length, how the torque enters, the auxiliary future-torque head, and
+    whether the vision-language backbone trains too ("Full") or stays frozen ("T-H")."""
+
+    history: int
+    torque: TorqueInput
+    aux: bool
+    train_backbone: bool = False
+
+
+VARIANTS: dict[str, VariantSpec] = {
+    "C0": VariantSpec(1, TorqueInput.NONE, aux=False),
+    "C1": VariantSpec(1, TorqueInput.NONE, aux=True),
+    "C2": VariantSpec(1, TorqueInput.STATE, aux=False),
+    "C3": VariantSpec(1, TorqueInput.STATE, aux=True),
+    "C4": VariantSpec(10, TorqueInput.STATE, aux=False),
+    "C5": VariantSpec(10, TorqueInput.STATE, aux=True),
+    "C6": VariantSpec(10, TorqueInput.TOKEN, aux=False),
+    "C7": VariantSpec(10, TorqueInput.TOKEN, aux=True),
+    "C8": VariantSpec(10, TorqueInput.TOKEN, aux=True, train_backbone=True),
+}
+"""C7 is the paper's default planner."""
+HISTORY_SPACING_FRAMES = 10
+"""Ten-sample histories at 200 ms spacing: every 10th frame of the 50 Hz dataset."""
+CHUNK = 16
+"""Future dataset-rate actions (50 Hz) predicted per inference."""
+AUX_LOSS_WEIGHT = 0.1
+"""The future-torque loss weight (TA-VLA's beta)."""
+
+
+def variant_spec(name: str) -> VariantSpec:
+    if name not in VARIANTS:
+        raise ConfigError(f"unknown VLA variant {name!r} (allowed: {', '.join(VARIANTS)})")
+    return VARIANTS[name]
+
+
+class VlaModelConfig(BaseModel):
+    """Sizes of the trainable parts, chosen for 2 CPU cores (GR00T N1.5's head is width 1536 with 16 DiT layers)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    width: int = Field(256, ge=16, description="the action model's token width (DiT inner dim)")
+    heads: int = Field(4, ge=1, description="attention heads; width must be a multiple")
+    dit_layers: int = Field(4, ge=1)
+    backbone_attention_layers: int = Field(1, ge=1, description="self-attention over the backbone tokens")
+    inference_steps: int = Field(4, ge=1, description="Euler steps of the flow at inference")
+    image_size: tuple[int, int] = Field((128, 160), description="(height, width) the chest image is resized to")
+    vision_tokens: tuple[int, int] = Field((2, 2), description="the vision feature map is pooled to this grid")
+    text_tokens: int = Field(16, ge=1, description="prompt tokens (padded with zeros, cut beyond)")
+
+
+class VlaTrainingConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    variants: tuple[str, ...] = ("C0", "C7")
+    steps: int = Field(300, ge=1)
+    batch_size: int = Field(32, ge=1)
+    learning_rate: float = Field(3e-4, gt=0)
+    weight_decay: float = Field(1e-5, ge=0)
+    validation_fraction: float = Field(0.15, ge=0, lt=1, description="episodes held out (seeded split)")
+    eval_every: int = Field(50, ge=1, description="steps between validation passes")
+    seed: int = 0
+    model: VlaModelConfig = VlaModelConfig()
