@@ -563,6 +563,40 @@ def eval_forces(
     console.print(f"written to {out_dir}/: force_tracking.json, force_tracking.md, figures, provenance.json")
 
 
+@app.command("score")
+def score_command(
+    files: Annotated[list[Path], typer.Argument(help="episode MCAP logs with the /palm_force topic (release or "
+                                                     "evaluation)", exists=True, dir_okay=False)],
+    as_json: Annotated[bool, typer.Option("--json", help="print only the JSON result")] = False,
+    seed: Annotated[int, typer.Option(help="seed of the bootstrap resampling")] = 0,
+    resamples: Annotated[int, typer.Option(min=100, help="bootstrap resamples")] = 2000,
+) -> None:
+    """The paper's hardware force metrics per skill (read from each file's metadata): force MAE with a 95 %
+    bootstrap CI over episodes, R² and calibration slope of the episodes' mean measured vs reference force, over the
+    sustained-contact phase (pickup: the final 2 s of holding). The JSON is the last line printed."""
+    from opt2vla.evaluation.score import ScoreInputError, score_files
+
+    try:
+        result = score_files(files, seed=seed, resamples=resamples)
+    except ScoreInputError as exc:
+        console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
+        raise typer.Exit(2) from None
+    if not as_json:
+        def cell(value: float | None) -> str:
+            return "—" if value is None else f"{value:.3g}"
+
+        table = Table(title=f"force tracking over the sustained contact ({len(files)} files)")
+        for column in ("skill", "scored/episodes", "samples", "MAE (N)", "95 % CI (N)", "R²", "slope"):
+            table.add_column(column, justify="left" if column == "skill" else "right")
+        for skill, m in result["skills"].items():
+            ci = m["mae_ci95_n"]
+            table.add_row(skill, f"{m['scored_episodes']}/{m['episodes']}", str(m["samples"]), cell(m["mae_n"]),
+                          "—" if ci is None else f"{cell(ci[0])}–{cell(ci[1])}", cell(m["r2"]),
+                          cell(m["calibration_slope"]))
+        console.print(table)
+    print(json.dumps(result))
+
+
 def _resolve(stage: str, digest: str, store: str, endpoint: str | None):
     """(store, manifest) of the one artifact of `stage` whose digest starts with `digest` (checked first)."""
     from storage.artifacts import check_digest_prefix, resolve_artifact
