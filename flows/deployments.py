@@ -9,6 +9,7 @@ from flows.fct_training import FctTrainingParams, fct_training
 from flows.release import ReleaseParams, release
 from flows.rollouts import RolloutParams, rollouts
 from flows.to_generation import ToGenerationParams, to_generation
+from flows.vla_training import VlaTrainingParams, vla_training
 from schemas.skills import SKILLS
 
 
@@ -31,6 +32,9 @@ def deployments(schedule: str | None, preset: str, store: str) -> list:
         release.to_deployment(
             name="release", parameters={"params": ReleaseParams(preset=preset, store=store).model_dump()},
             description="The versioned dataset release: LeRobot v3.0, GR00T v2.1, MCAP, card."),
+        vla_training.to_deployment(
+            name="vla_training", parameters={"params": VlaTrainingParams(preset=preset, store=store).model_dump()},
+            description="The VLA planner variants (C0-C8) fine-tuned on a release (frozen features cached)."),
     ]
 
 

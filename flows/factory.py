@@ -7,6 +7,7 @@ from pydantic import BaseModel, Field
 
 from flows.release import ReleaseParams, release
 from flows.to_generation import ToGenerationParams, to_generation
+from flows.vla_training import VlaTrainingParams, vla_training
 from schemas.presets import get_preset
 from schemas.skills import SKILLS
 from tasks.to_generation import existing_library
@@ -15,6 +16,7 @@ from tasks.to_generation import existing_library
 class FactoryParams(BaseModel):
     preset: str = Field("local", description="smoke, local, bench or paper")
     store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
+    vla: bool = Field(True, description="fine-tune the preset's VLA variants on the new release")
 
 
 DEFAULT_FACTORY_PARAMS = FactoryParams()
@@ -22,8 +24,9 @@ DEFAULT_FACTORY_PARAMS = FactoryParams()
 
 @flow(name="factory", log_prints=True)
 def factory(params: FactoryParams = DEFAULT_FACTORY_PARAMS) -> dict:
-    """TO libraries -> FCT controllers -> rollout shards -> release. A stage whose artifacts all exist is not
-    started. (MO and FC controllers are for the force-tracking comparison: ``opt2vla stage fct``.)"""
+    """TO libraries -> FCT controllers -> rollout shards -> release -> VLA planners. A stage whose artifacts all
+    exist is not started. (MO and FC controllers are for the force-tracking comparison: ``opt2vla stage fct``.)
+    Returns the release's version record."""
     preset = get_preset(params.preset)
     cached = {s: existing_library(preset.to_generation[s], params.store) for s in SKILLS}
     missing = [s for s, ref in cached.items() if ref is None]
@@ -31,4 +34,8 @@ def factory(params: FactoryParams = DEFAULT_FACTORY_PARAMS) -> dict:
         to_generation(ToGenerationParams(preset=params.preset, skills=missing, store=params.store))
     else:
         print("to_generation: every reference library is cached")
-    return release(ReleaseParams(preset=params.preset, store=params.store))
+    record = release(ReleaseParams(preset=params.preset, store=params.store))
+    if params.vla:
+        vla_training(VlaTrainingParams(preset=params.preset, release=f"{record['name']}@{record['version']}",
+                                       store=params.store))
+    return record

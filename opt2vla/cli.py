@@ -249,9 +249,11 @@ def factory(
     preset: PresetOption = "local",
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
+    vla: Annotated[bool, typer.Option(help="fine-tune the preset's VLA variants on the release (--no-vla: stop "
+                                           "at the release)")] = True,
 ) -> None:
-    """Run the factory on a preset: TO -> FCT controllers -> rollouts -> a dataset release, each stage cached by
-    its artifact digest (an unchanged rerun reuses everything and publishes nothing new)."""
+    """Run the factory on a preset: TO -> FCT controllers -> rollouts -> a dataset release -> VLA planners, each
+    stage cached by its artifact digest (an unchanged rerun reuses everything and publishes nothing new)."""
     from schemas.presets import get_preset
 
     get_preset(preset)
@@ -260,7 +262,7 @@ def factory(
     def call():
         from flows.factory import FactoryParams, factory
 
-        return factory(FactoryParams(preset=preset, store=url))
+        return factory(FactoryParams(preset=preset, store=url, vla=vla))
 
     _print_release(_run_flow(call), store)
 
@@ -386,6 +388,39 @@ def stage_release(
         return release(ReleaseParams(preset=preset, skills=skills, store=url, version=version))
 
     _print_release(_run_flow(call), store)
+
+
+VlaVariantsOption = Annotated[list[str] | None, typer.Option("--variant", help=(
+    "C0-C8 (the paper's Table II; C7 is its planner); default: the preset's (local: C0 and C7, bench: all nine)"))]
+
+
+@stage_app.command("vla")
+def stage_vla(
+    preset: PresetOption = "local",
+    release: Annotated[str | None, typer.Option(help="NAME or NAME@VERSION; default: the preset's release, "
+                                                     "latest version")] = None,
+    variant: VlaVariantsOption = None,
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """Fine-tune the VLA planner on a published release: the frozen encoders' features once per release
+    (``vla_features``), then one policy per variant (``vla_training``: a LeRobot policy folder, curves, offline
+    metrics on held-out episodes)."""
+    from schemas.presets import get_preset
+    from schemas.vla import variant_spec
+    from storage.releases import resolve_release
+
+    for name in variant or []:
+        variant_spec(name)
+    opened = _open_checked_store(store, s3_endpoint_url, write=True)
+    resolve_release(opened, release or get_preset(preset).release.name)  # a missing release fails here, serverless
+
+    def call():
+        from flows.vla_training import VlaTrainingParams, vla_training
+
+        return vla_training(VlaTrainingParams(preset=preset, release=release, variants=variant, store=opened.url))
+
+    _print_refs(_run_flow(call))
 
 
 ReleaseArgument = Annotated[str, typer.Argument(help="NAME (the latest version) or NAME@VERSION")]

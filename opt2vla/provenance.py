@@ -33,3 +33,5 @@ FCT_TRAINING_PACKAGES = ("opt2vla.control", "opt2vla.sim.batched", "opt2vla.eval
 ROLLOUT_PACKAGES = ("opt2vla.rollouts", "opt2vla.dataset", "opt2vla.control", "opt2vla.sim", "opt2vla.evaluation",
                     *_SCENES, "schemas.dataset", "schemas.control")
 RELEASE_PACKAGES = ("opt2vla.dataset", "schemas.dataset")
+VLA_FEATURES_PACKAGES = ("opt2vla.vla.encoders", "opt2vla.vla.features")
+VLA_TRAINING_PACKAGES = ("opt2vla.vla", "opt2vla.evaluation.protocol", "schemas.vla")

@@ -8,6 +8,7 @@ from schemas.control import PPOSettings
 from schemas.dataset import ReleaseConfig, RolloutConfig
 from schemas.errors import ConfigError
 from schemas.to_generation import BoxPickupGrid, ShelfPushGrid, ToGenerationConfig, WipeGrid
+from schemas.vla import VARIANTS, VlaModelConfig, VlaTrainingConfig
 
 PRESET_NAMES: tuple[str, ...] = ("smoke", "local", "bench", "paper")
 
@@ -23,6 +24,7 @@ class Preset(BaseModel):
     fct_training: PPOSettings = PPOSettings()
     rollouts: RolloutConfig = RolloutConfig()
     release: ReleaseConfig = ReleaseConfig()
+    vla: VlaTrainingConfig = VlaTrainingConfig()
 
 
 def _to(wipe: WipeGrid, shelf: ShelfPushGrid, pickup: BoxPickupGrid) -> dict[str, ToGenerationConfig]:
@@ -50,6 +52,11 @@ _SHELF_POSITIONS = tuple((dx, dy) for dx in (-0.02, 0.0, 0.02) for dy in (-0.03,
 # for the tracking rewards.
 _BENCH_TRAINING = PPOSettings(num_envs=128, iterations=0, imitation_rounds=3)
 
+# VLA steps (batch 32, one core: ~0.3 s a step with cached features, measured on the local release). local: C0 and
+# C7 in ~3 min each, beside ~3 min of features; bench: all nine variants; paper: the paper's 40 000-step checkpoint.
+_LOCAL_VLA_STEPS = 500
+_BENCH_VLA_STEPS = 3000
+
 PRESETS: dict[str, Preset] = {
     "smoke": Preset(name="smoke", to_generation=_to(
         WipeGrid(forces_n=(5.0, 15.0)),
@@ -59,14 +66,16 @@ PRESETS: dict[str, Preset] = {
                                 num_learning_epochs=1, num_mini_batches=1, imitation_rounds=1, imitation_steps=20,
                                 init_noise_std=_FINE_TUNE_STD),
         rollouts=RolloutConfig(episodes=2, episodes_per_shard=2, simulations_per_batch=2, recorder="teacher"),
-        release=ReleaseConfig(name="g1-force-smoke")),
+        release=ReleaseConfig(name="g1-force-smoke"),
+        vla=VlaTrainingConfig(steps=4, batch_size=4, eval_every=2, model=VlaModelConfig(width=32, heads=2,
+                                                                                        dit_layers=1))),
     "local": Preset(name="local", to_generation=_to(
         WipeGrid(forces_n=_LOCAL_FORCES, table_heights_m=(0.66, 0.67, 0.68)),
         ShelfPushGrid(forces_n=_LOCAL_FORCES, box_offsets_m=((0.0, 0.0), (0.03, 0.0), (0.0, 0.03), (-0.02, -0.02))),
         BoxPickupGrid(forces_n=(3.0, *_LOCAL_FORCES[1:]), box_offsets_m=((0.0, 0.0), (0.02, 0.02))),
     ), fct_training=PPOSettings(num_envs=64, iterations=0, imitation_rounds=3),
         rollouts=RolloutConfig(episodes=12, episodes_per_shard=6, simulations_per_batch=6, recorder="teacher"),
-        release=ReleaseConfig(name="g1-force-local")),
+        release=ReleaseConfig(name="g1-force-local"), vla=VlaTrainingConfig(steps=_LOCAL_VLA_STEPS)),
     "bench": Preset(name="bench", to_generation=_to(
         WipeGrid(forces_n=_BENCH_FORCES, table_heights_m=(0.66, 0.67, 0.68), stroke_angles_deg=(-20.0, 0.0, 20.0)),
         ShelfPushGrid(forces_n=_BENCH_FORCES, box_offsets_m=_SHELF_POSITIONS),
@@ -74,7 +83,8 @@ PRESETS: dict[str, Preset] = {
                       box_offsets_m=((0.0, 0.0), (0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02))),
     ), fct_training=_BENCH_TRAINING,
         rollouts=RolloutConfig(episodes=30, episodes_per_shard=5, simulations_per_batch=5, recorder="teacher"),
-        release=ReleaseConfig(name="g1-force-bench")),
+        release=ReleaseConfig(name="g1-force-bench"),
+        vla=VlaTrainingConfig(variants=tuple(VARIANTS), steps=_BENCH_VLA_STEPS)),
     "paper": Preset(name="paper", to_generation=_to(
         WipeGrid(forces_n=_PAPER_FORCES, table_heights_m=(0.66, 0.665, 0.67, 0.675, 0.68),
                  stroke_angles_deg=(-25.0, -12.5, 0.0, 12.5, 25.0)),
@@ -83,7 +93,7 @@ PRESETS: dict[str, Preset] = {
                                                                    for dy in (-0.02, 0.0, 0.02))),
     ), fct_training=PPOSettings(num_envs=4096, iterations=5000),
         rollouts=RolloutConfig(episodes=3000, episodes_per_shard=50, simulations_per_batch=25),
-        release=ReleaseConfig(name="g1-force")),
+        release=ReleaseConfig(name="g1-force"), vla=VlaTrainingConfig(variants=tuple(VARIANTS), steps=40_000)),
 }
 
 

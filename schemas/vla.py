@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from schemas.errors import ConfigError
 
@@ -80,3 +80,11 @@ class VlaTrainingConfig(BaseModel):
     eval_every: int = Field(50, ge=1, description="steps between validation passes")
     seed: int = 0
     model: VlaModelConfig = VlaModelConfig()
+
+    @field_validator("variants")
+    @classmethod
+    def _known(cls, variants: tuple[str, ...]) -> tuple[str, ...]:
+        for name in variants:
+            if name not in VARIANTS:
+                raise ValueError(f"unknown VLA variant {name!r} (allowed: {', '.join(VARIANTS)})")
+        return variants

@@ -8,6 +8,7 @@ float16 (the encoder's output precision is not the bottleneck of a 2-core CPU tr
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,7 +16,7 @@ import numpy as np
 import torch
 from rich.progress import track
 
-from opt2vla.vla.encoders import TextEncoder, VisionEncoder
+from opt2vla.vla.encoders import VISION_DIM, TextEncoder, VisionEncoder
 from schemas.dataset import CAMERA_KEY
 from schemas.vla import VlaModelConfig
 
@@ -56,28 +57,48 @@ def prompts_by_task(root: Path) -> list[str]:
     return [str(task) for task, _ in sorted(tasks["task_index"].items(), key=lambda kv: int(kv[1]))]
 
 
-@torch.no_grad()
-def compute_features(root: Path, out: Path, config: VlaModelConfig) -> Path:
-    """Encode every frame and prompt of the LeRobot dataset at ``root`` into ``out`` (a new folder)."""
+def _decoded_batches(root: Path) -> Iterator[tuple[int, torch.Tensor]]:
+    """(first global index, uint8 frames (B, 3, H, W)) over every frame of the dataset, episode by episode."""
     from torchcodec.decoders import VideoDecoder
 
-    episodes = _episode_frames(root)
-    total = sum(length for _, _, length, _ in episodes)
-    vision = VisionEncoder(config.image_size, config.vision_tokens).eval()
-    tokens = np.zeros((total, config.vision_tokens[0] * config.vision_tokens[1], 1280), dtype=np.float16)
     decoders: dict[Path, VideoDecoder] = {}
-    for video, first, length, start in track(episodes, description="vision tokens"):
+    for video, first, length, start in track(_episode_frames(root), description="decoding frames"):
         decoder = decoders.setdefault(video, VideoDecoder(str(video)))
         for offset in range(0, length, BATCH):
             n = min(BATCH, length - offset)
-            frames = decoder.get_frames_in_range(first + offset, first + offset + n).data
-            tokens[start + offset:start + offset + n] = vision(frames).numpy().astype(np.float16)
+            yield start + offset, decoder.get_frames_in_range(first + offset, first + offset + n).data
+
+
+def _frame_count(root: Path) -> int:
+    return sum(length for _, _, length, _ in _episode_frames(root))
+
+
+@torch.no_grad()
+def decode_frames(root: Path, image_size: tuple[int, int]) -> np.ndarray:
+    """Every frame, resized to ``image_size``, as uint8 (N, 3, H, W): the images full fine-tuning (C8) feeds its
+    encoders (decoded once into memory, not per training step)."""
+    frames = np.zeros((_frame_count(root), 3, *image_size), dtype=np.uint8)
+    for start, batch in _decoded_batches(root):
+        resized = torch.nn.functional.interpolate(batch.float(), size=tuple(image_size), mode="bilinear",
+                                                  antialias=True, align_corners=False)
+        frames[start:start + len(batch)] = resized.round().clamp(0, 255).to(torch.uint8).numpy()
+    return frames
+
+
+@torch.no_grad()
+def compute_features(root: Path, out: Path, config: VlaModelConfig) -> Path:
+    """Encode every frame and prompt of the LeRobot dataset at ``root`` into ``out`` (a new folder)."""
+    vision = VisionEncoder(config.image_size, config.vision_tokens).eval()
+    n_tokens = config.vision_tokens[0] * config.vision_tokens[1]
+    tokens = np.zeros((_frame_count(root), n_tokens, VISION_DIM), dtype=np.float16)
+    for start, batch in _decoded_batches(root):
+        tokens[start:start + len(batch)] = vision(batch).numpy().astype(np.float16)
     prompts = prompts_by_task(root)
     text = TextEncoder(config.text_tokens).eval()(prompts).numpy()
     out.mkdir(parents=True)
     np.save(out / VISION_FILE, tokens)
     np.save(out / TEXT_FILE, text)
-    (out / INFO_FILE).write_text(json.dumps({"prompts": prompts, "frames": total,
+    (out / INFO_FILE).write_text(json.dumps({"prompts": prompts, "frames": len(tokens),
                                              "model": config.model_dump(mode="json")}, indent=2))
     return out
 

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from opt2vla.vla.features import ReleaseFeatures
-from schemas.dataset import SCORING_BANDS
+from schemas.dataset import CAMERA_KEY
 from schemas.errors import ConfigError
 from schemas.vla import CHUNK, HISTORY_SPACING_FRAMES, VariantSpec
 
@@ -107,32 +107,24 @@ def history_deltas(history: int) -> np.ndarray:
     return -HISTORY_SPACING_FRAMES * np.arange(history - 1, -1, -1)
 
 
-def make_batch(table: ReleaseTable, features: ReleaseFeatures, rows: np.ndarray, spec: VariantSpec) -> dict:
-    """The policy's training inputs for the frames ``rows`` (raw units; the policy normalizes)."""
+def make_batch(table: ReleaseTable, features: ReleaseFeatures, rows: np.ndarray, spec: VariantSpec,
+               frames: np.ndarray | None = None) -> dict:
+    """The policy's training inputs for the frames ``rows`` (raw units; the policy normalizes): the cached vision
+    and text tokens, or, with ``frames`` (decoded images, for full fine-tuning), the images and the prompts."""
     hist, _ = _offsets(table, rows, history_deltas(spec.history))
     chunk, chunk_pad = _offsets(table, rows, np.arange(CHUNK))
     future, future_pad = _offsets(table, rows, np.arange(1, CHUNK + 1))
+    if frames is None:
+        observation = {"observation.vision_tokens": torch.from_numpy(features.vision[rows].astype(np.float32)),
+                       "observation.text_tokens": torch.from_numpy(features.text[table.task[rows]])}
+    else:
+        observation = {CAMERA_KEY: torch.from_numpy(frames[rows]),
+                       "task": [features.prompts[t] for t in table.task[rows]]}
     return {
         STATE_KEY: torch.from_numpy(table.state[hist]),  # (B, H, 78)
-        "observation.vision_tokens": torch.from_numpy(features.vision[rows].astype(np.float32)),
-        "observation.text_tokens": torch.from_numpy(features.text[table.task[rows]]),
+        **observation,
         ACTION_KEY: torch.from_numpy(table.action[chunk]),  # (B, 16, 14)
         "action_is_pad": torch.from_numpy(chunk_pad),
         "future_torque": torch.from_numpy(table.state[future][..., table.torque_columns]),
         "future_torque_is_pad": torch.from_numpy(future_pad),
     }
-
-
-def band_of_prompt(prompt: str) -> str:
-    """The force band a prompt asks for (its adjective or adverb)."""
-    words = prompt.lower()
-    for band, word in (("gentle", "gentl"), ("firm", "firm"), ("strong", "strong")):
-        if word in words:
-            return band
-    raise ValueError(f"prompt {prompt!r} names no force band")
-
-
-def in_scoring_band(force_n: float, band: str) -> bool:
-    """The paper's prompt-band agreement: gentle [0, 9], firm (5, 16], strong (12, 22] N."""
-    low, high = SCORING_BANDS[band]
-    return (low <= force_n if band == "gentle" else low < force_n) and force_n <= high

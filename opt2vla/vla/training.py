@@ -9,6 +9,7 @@ the skill's evaluated hands), and the share of episodes whose mean predicted for
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,10 +21,11 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from rich.progress import track  # noqa: E402
 
+from opt2vla.evaluation.protocol import in_prompt_band  # noqa: E402
 from opt2vla.skills.success import CONTACT_THRESHOLD_N, EVALUATED_HANDS  # noqa: E402
 from opt2vla.vla.features import ReleaseFeatures  # noqa: E402
 from opt2vla.vla.policy import Opt2VlaConfig, Opt2VlaPolicy  # noqa: E402
-from opt2vla.vla.samples import ReleaseTable, in_scoring_band, make_batch, split_episodes  # noqa: E402
+from opt2vla.vla.samples import ReleaseTable, make_batch, split_episodes  # noqa: E402
 from schemas.vla import VlaTrainingConfig, variant_spec  # noqa: E402
 
 EE_DIMS = slice(0, 12)
@@ -55,14 +57,17 @@ def _rows_of(table: ReleaseTable, episodes: np.ndarray) -> np.ndarray:
     return np.flatnonzero(np.isin(table.episode, episodes))
 
 
+Batches = Callable[[np.ndarray], dict]
+"""The policy's inputs for some table rows (cached features, or decoded frames for full fine-tuning)."""
+
+
 @torch.no_grad()
-def _validation_loss(policy: Opt2VlaPolicy, table: ReleaseTable, features: ReleaseFeatures, rows: np.ndarray,
-                     seed: int) -> float:
+def _validation_loss(policy: Opt2VlaPolicy, batch_of: Batches, rows: np.ndarray, seed: int) -> float:
     """The flow loss on fixed validation rows with fixed noise (the RNG state is restored afterwards)."""
     state = torch.random.get_rng_state()
     torch.manual_seed(seed)
     policy.eval()
-    losses = [policy(make_batch(table, features, rows[i:i + VALIDATION_BATCH], policy.spec))[0].item()
+    losses = [policy(batch_of(rows[i:i + VALIDATION_BATCH]))[0].item()
               for i in range(0, len(rows), VALIDATION_BATCH)]
     policy.train()
     torch.random.set_rng_state(state)
@@ -70,8 +75,8 @@ def _validation_loss(policy: Opt2VlaPolicy, table: ReleaseTable, features: Relea
 
 
 @torch.no_grad()
-def offline_metrics(policy: Opt2VlaPolicy, table: ReleaseTable, features: ReleaseFeatures,
-                    episodes: np.ndarray, seed: int) -> dict[str, float]:
+def offline_metrics(policy: Opt2VlaPolicy, table: ReleaseTable, batch_of: Batches, episodes: np.ndarray,
+                    seed: int) -> dict[str, float]:
     """First-chunk-step errors on ``episodes`` (see the module docstring)."""
     torch.manual_seed(seed)
     policy.eval()
@@ -79,8 +84,7 @@ def offline_metrics(policy: Opt2VlaPolicy, table: ReleaseTable, features: Releas
     by_index = {e["episode_index"]: e for e in table.episodes}
     for episode in episodes:
         rows = _rows_of(table, np.array([episode]))[::OFFLINE_STRIDE]
-        batch = make_batch(table, features, rows, policy.spec)
-        predicted = policy.predict_action_chunk(batch)[:, 0].numpy()
+        predicted = policy.predict_action_chunk(batch_of(rows))[:, 0].numpy()
         true = table.action[rows]
         record = by_index[int(episode)]
         hands = EVALUATED_HANDS[record["skill"]]
@@ -90,15 +94,22 @@ def offline_metrics(policy: Opt2VlaPolicy, table: ReleaseTable, features: Releas
         force_errors.append(float(np.abs(forces - true_forces).mean()))
         active = true_forces.max(axis=1) > CONTACT_THRESHOLD_N
         means = forces[active].mean(axis=0) if active.any() else np.zeros(len(hands))
-        agree.append(all(in_scoring_band(float(m), record["band"]) for m in means))
+        agree.append(all(in_prompt_band(float(m), record["band"]) for m in means))
     return {"ee_error_cm": float(np.mean(ee_errors)), "force_mae_n": float(np.mean(force_errors)),
             "band_agreement": float(np.mean(agree)), "validation_episodes": len(episodes)}
 
 
-def train_variant(table: ReleaseTable, features: ReleaseFeatures, variant: str,
-                  config: VlaTrainingConfig) -> TrainedVariant:
-    """``config.steps`` AdamW steps of batch ``config.batch_size`` on the training episodes (seeded)."""
+def train_variant(table: ReleaseTable, features: ReleaseFeatures, variant: str, config: VlaTrainingConfig,
+                  frames: np.ndarray | None = None) -> TrainedVariant:
+    """``config.steps`` AdamW steps of batch ``config.batch_size`` on the training episodes (seeded). Full
+    fine-tuning (C8) needs the decoded ``frames`` (:func:`opt2vla.vla.features.decode_frames`)."""
     spec = variant_spec(variant)
+    if spec.train_backbone and frames is None:
+        raise ValueError(f"{variant} trains the encoders: it needs the decoded frames, not only cached features")
+
+    def batch_of(rows: np.ndarray) -> dict:
+        return make_batch(table, features, rows, spec, frames if spec.train_backbone else None)
+
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     train_episodes, val_episodes = split_episodes(table, config.validation_fraction, config.seed)
@@ -111,7 +122,7 @@ def train_variant(table: ReleaseTable, features: ReleaseFeatures, variant: str,
                                       "validation_flow_loss": []}
     for step in track(range(1, config.steps + 1), description=f"VLA {variant}"):
         rows = train_rows[rng.integers(0, len(train_rows), config.batch_size)]
-        loss, info = policy(make_batch(table, features, rows, spec))
+        loss, info = policy(batch_of(rows))
         optimizer.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(policy.get_optim_params(), GRAD_CLIP_NORM)
@@ -122,9 +133,8 @@ def train_variant(table: ReleaseTable, features: ReleaseFeatures, variant: str,
             curves["aux_loss"].append(info["aux_loss"])
         if len(val_subset) and (step % config.eval_every == 0 or step == config.steps):
             curves["validation_step"].append(step)
-            curves["validation_flow_loss"].append(_validation_loss(policy, table, features, val_subset,
-                                                                   config.seed))
-    offline = offline_metrics(policy, table, features, val_episodes, config.seed) if len(val_episodes) else {}
+            curves["validation_flow_loss"].append(_validation_loss(policy, batch_of, val_subset, config.seed))
+    offline = offline_metrics(policy, table, batch_of, val_episodes, config.seed) if len(val_episodes) else {}
     return TrainedVariant(policy, curves, offline, val_episodes.tolist())
 
 

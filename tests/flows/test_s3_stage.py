@@ -54,5 +54,5 @@ def test_store_and_config_errors_are_one_line(s3_server, tmp_path, args, secret,
 
 
 def test_unknown_stage_is_refused():
-    done = subprocess.run([*CLI, "stage", "vla"], capture_output=True, text=True)
+    done = subprocess.run([*CLI, "stage", "sweep"], capture_output=True, text=True)
     assert done.returncode != 0 and "No such command" in done.stderr

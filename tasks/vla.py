@@ -1,0 +1,112 @@
+"""Prefect tasks of the VLA stages: a release's frozen features (``vla_features``) and one planner variant trained
+on them (``vla_training``), each a content-addressed artifact."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+
+from prefect import task
+
+from opt2vla.provenance import VLA_FEATURES_PACKAGES, VLA_TRAINING_PACKAGES, code_version
+from opt2vla.vla.features import decode_frames, load_features
+from schemas.artifacts import ArtifactRef
+from schemas.vla import VlaModelConfig, VlaTrainingConfig, variant_spec
+from storage import artifact_digest, fetch_artifact, find_artifact, open_store, write_artifact
+from storage.releases import pull_release
+
+FEATURES_STAGE = "vla_features"
+TRAINING_STAGE = "vla_training"
+FEATURE_FIELDS = {"image_size", "vision_tokens", "text_tokens"}
+"""The model settings the frozen features depend on (the trainable sizes do not change them)."""
+
+
+def _features_config(model: VlaModelConfig) -> dict:
+    return model.model_dump(mode="json", include=FEATURE_FIELDS)
+
+
+def features_digest(release: dict, model: VlaModelConfig) -> str:
+    return artifact_digest(FEATURES_STAGE, code_version(*VLA_FEATURES_PACKAGES), _features_config(model),
+                           {"release": release["digest"]})
+
+
+def _training_config(variant: str, config: VlaTrainingConfig) -> dict:
+    return {"variant": variant, **config.model_dump(mode="json", exclude={"variants"})}
+
+
+def training_digest(variant: str, config: VlaTrainingConfig, release: dict, features: ArtifactRef) -> str:
+    return artifact_digest(TRAINING_STAGE, code_version(*VLA_TRAINING_PACKAGES), _training_config(variant, config),
+                           {"release": release["digest"], FEATURES_STAGE: features.digest})
+
+
+def _ref(stage: str, manifest: dict, store_url: str) -> ArtifactRef:
+    return ArtifactRef(stage=stage, digest=manifest["digest"], store_url=store_url, summary=manifest["summary"])
+
+
+def existing(stage: str, digest: str, store_url: str) -> ArtifactRef | None:
+    manifest = find_artifact(open_store(store_url), stage, digest)
+    return None if manifest is None else _ref(stage, manifest, store_url)
+
+
+def _pull(release: dict, store_url: str, dest: Path) -> Path:
+    pull_release(open_store(store_url), release, dest, ["lerobot"])
+    return dest
+
+
+@task(name="vla-features", task_run_name="features {release[name]}@{release[version]}")
+def compute_release_features(release: dict, model: VlaModelConfig, store_url: str, seed: int) -> ArtifactRef:
+    """Every frame's vision tokens and every prompt's text tokens of a release (computed once; a cache hit when
+    the release and the feature settings are unchanged)."""
+    from opt2vla.vla.features import compute_features
+
+    digest = features_digest(release, model)
+    found = existing(FEATURES_STAGE, digest, store_url)
+    if found is not None:
+        print(f"vla_features: cache hit {digest[:12]} for {release['name']}@{release['version']}")
+        return found
+    store = open_store(store_url)
+    with tempfile.TemporaryDirectory(prefix="vla_features_") as tmp:
+        root = _pull(release, store_url, Path(tmp) / "release")
+        out = compute_features(root / "lerobot", Path(tmp) / "features", model)
+        with write_artifact(store, stage=FEATURES_STAGE, code_version=code_version(*VLA_FEATURES_PACKAGES),
+                            config=_features_config(model), seed=seed, upstream={"release": release["digest"]},
+                            digest=digest) as writer:
+            for path in sorted(out.iterdir()):
+                writer.add_file(path.name, path)
+            writer.summary.update({"release": f"{release['name']}@{release['version']}",
+                                   **{k: v for k, v in json.loads((out / "features.json").read_text()).items()
+                                      if k == "frames"}})
+    return ArtifactRef(stage=FEATURES_STAGE, digest=digest, store_url=store_url, summary=writer.manifest["summary"])
+
+
+@task(name="vla-training", task_run_name="train VLA {variant}")
+def train_vla(variant: str, config: VlaTrainingConfig, release: dict, features: ArtifactRef,
+              store_url: str) -> ArtifactRef:
+    """One variant on the release's cached features; the artifact holds ``policy/`` (LeRobot's
+    ``save_pretrained``), the curves (JSON, PNG) and the offline metrics of the held-out episodes."""
+    from opt2vla.vla.samples import load_release_table
+    from opt2vla.vla.training import save_trained, train_variant
+
+    digest = training_digest(variant, config, release, features)
+    found = existing(TRAINING_STAGE, digest, store_url)
+    if found is not None:
+        print(f"vla_training {variant}: cache hit {digest[:12]}")
+        return found
+    store = open_store(store_url)
+    with tempfile.TemporaryDirectory(prefix="vla_training_") as tmp:
+        root = _pull(release, store_url, Path(tmp) / "release")
+        cached = load_features(fetch_artifact(store, FEATURES_STAGE, features.digest, Path(tmp) / "features"))
+        frames = decode_frames(root / "lerobot", config.model.image_size) if variant_spec(variant).train_backbone \
+            else None
+        trained = train_variant(load_release_table(root), cached, variant, config, frames)
+        out = save_trained(trained, variant, Path(tmp) / "out")
+        with write_artifact(store, stage=TRAINING_STAGE, code_version=code_version(*VLA_TRAINING_PACKAGES),
+                            config=_training_config(variant, config), seed=config.seed,
+                            upstream={"release": release["digest"], FEATURES_STAGE: features.digest},
+                            digest=digest) as writer:
+            for path in sorted(p for p in out.rglob("*") if p.is_file()):
+                writer.add_file(path.relative_to(out).as_posix(), path)
+            writer.summary.update({"variant": variant, "steps": config.steps,
+                                   "final_flow_loss": trained.curves["flow_loss"][-1], **trained.offline})
+    return ArtifactRef(stage=TRAINING_STAGE, digest=digest, store_url=store_url, summary=writer.manifest["summary"])
