@@ -781,6 +781,47 @@ def _smoke_library(skill: str):
     return ReferenceLibrary(knots)
 
 
+@bench_app.command("vla")
+def bench_vla(
+    as_json: Annotated[bool, typer.Option("--json", help="print only the JSON result")] = False,
+    preset: Annotated[str, typer.Option("--preset", help="whose VLA sizes are timed")] = "bench",
+    release: Annotated[str, typer.Option(help="NAME or NAME@VERSION whose frames train")] = "g1-force-local",
+    variant: Annotated[str, typer.Option(help="C0-C8")] = "C7",
+    steps: Annotated[int, typer.Option(min=1, help="timed training steps per path")] = 10,
+    repeats: Annotated[int, typer.Option(min=5, help="timed chunk inferences")] = 50,
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """VLA planner on 2 threads: latency of one 16-step chunk at batch 1 from a raw image (p50/p95 ms; target
+    p95 <= 50 ms of the 200 ms at 5 Hz), and training samples/s with cached features vs decoding the video and
+    running the encoders each step (target >= 5x). The release's features are computed first if not cached."""
+    from opt2vla.vla.benchmark import bench_latency, bench_training
+    from opt2vla.vla.features import load_features
+    from opt2vla.vla.samples import load_release_table
+    from schemas.presets import get_preset
+    from schemas.vla import variant_spec
+    from storage import fetch_artifact
+    from storage.releases import pull_release, resolve_release
+    from tasks.vla import FEATURES_STAGE, compute_release_features
+
+    variant_spec(variant)
+    config = get_preset(preset).vla
+    opened = _open_checked_store(store, s3_endpoint_url, write=True)
+    record = resolve_release(opened, release)
+    with tempfile.TemporaryDirectory(prefix="bench_vla_") as tmp:
+        root = Path(tmp) / "release"
+        pull_release(opened, record, root, ["lerobot"])
+        ref = compute_release_features.fn(record, config.model, opened.url, 0)
+        features = load_features(fetch_artifact(opened, FEATURES_STAGE, ref.digest, Path(tmp) / "features"))
+        table = load_release_table(root)
+        result = {"preset": preset, "release": f"{record['name']}@{record['version']}",
+                  "latency": bench_latency(table, config, variant, repeats),
+                  "training": bench_training(root / "lerobot", table, features, config, variant, steps)}
+    result |= {"p95_ms": result["latency"]["p95_ms"],
+               "cached_vs_decoded_ratio": result["training"]["cached_vs_decoded_ratio"]}
+    _print_result(result, as_json, "VLA planner")
+
+
 @bench_app.command("write")
 def bench_write(
     as_json: Annotated[bool, typer.Option("--json", help="print only the JSON result")] = False,

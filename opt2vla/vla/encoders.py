@@ -19,7 +19,8 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
 class VisionEncoder(nn.Module):
-    """uint8 images (B, 3, H, W) -> vision tokens (B, rows * cols, 1280)."""
+    """Images (B, 3, H, W), uint8 or float in [0, 1] (as LeRobot's datasets give them) -> vision tokens
+    (B, rows * cols, 1280)."""
 
     def __init__(self, image_size: tuple[int, int], grid: tuple[int, int]):
         super().__init__()
@@ -34,7 +35,7 @@ class VisionEncoder(nn.Module):
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        x = images.float() / 255.0
+        x = images.float() / 255.0 if images.dtype == torch.uint8 else images.float()
         if tuple(x.shape[-2:]) != self.image_size:
             x = nn.functional.interpolate(x, size=self.image_size, mode="bilinear", antialias=True,
                                           align_corners=False)

@@ -33,7 +33,7 @@ class ReleaseFeatures:
     prompts: list[str]  # by task_index
 
 
-def _episode_frames(root: Path) -> list[tuple[Path, int, int, int]]:
+def episode_frames(root: Path) -> list[tuple[Path, int, int, int]]:
     """(video file, first frame in the file, length, first global index) per episode of a LeRobot v3.0 dataset."""
     import pandas as pd
 
@@ -62,7 +62,7 @@ def _decoded_batches(root: Path) -> Iterator[tuple[int, torch.Tensor]]:
     from torchcodec.decoders import VideoDecoder
 
     decoders: dict[Path, VideoDecoder] = {}
-    for video, first, length, start in track(_episode_frames(root), description="decoding frames"):
+    for video, first, length, start in track(episode_frames(root), description="decoding frames"):
         decoder = decoders.setdefault(video, VideoDecoder(str(video)))
         for offset in range(0, length, BATCH):
             n = min(BATCH, length - offset)
@@ -70,7 +70,7 @@ def _decoded_batches(root: Path) -> Iterator[tuple[int, torch.Tensor]]:
 
 
 def _frame_count(root: Path) -> int:
-    return sum(length for _, _, length, _ in _episode_frames(root))
+    return sum(length for _, _, length, _ in episode_frames(root))
 
 
 @torch.no_grad()

@@ -3,9 +3,10 @@ GR00T N1.5 flow-matching action model.
 
 What is GR00T's and what is ours:
 
-* the action model is ``lerobot.policies.groot``'s :class:`FlowmatchingActionHead` unchanged (its backbone-output
-  LayerNorm and self-attention, the state encoder, the cross-attention DiT, Beta(1.5, 1) time sampling, Euler steps
-  at inference), fed with our own backbone tokens instead of the Eagle VLM's;
+* the action model is ``lerobot.policies.groot``'s :class:`FlowmatchingActionHead` (its backbone-output LayerNorm
+  and self-attention, the state encoder, the cross-attention DiT, Beta(1.5, 1) time sampling, Euler steps at
+  inference), fed with our own backbone tokens instead of the Eagle VLM's; one change, for speed only: its
+  category-specific linear layers take a single-embodiment fast path (:func:`_one_embodiment_linear`);
 * connectors: one linear projection per encoder (vision tokens, text tokens) into the action model's width;
 * the dedicated torque token (C6-C8) is composed into the head, not re-implemented: its state encoder is wrapped
   by :class:`StateAndTorqueEncoder`, which encodes the kinematic history with GR00T's category-specific MLP and the
@@ -135,6 +136,21 @@ class StateAndTorqueEncoder(nn.Module):
         return torch.cat([state, self.torque_encoder(x[..., self.kinematic_width:])], dim=1)
 
 
+def _one_embodiment_linear():
+    """GR00T's ``CategorySpecificLinear`` with a fast path for one embodiment: ``W[cat_ids]`` gathers a weight
+    matrix per sample (B copies) and its backward scatters them back, ~40 % of a training step on this CPU; with a
+    single category the same product is one matmul on ``W[0]``. Same parameters and state-dict keys."""
+    from lerobot.policies.groot.action_head.flow_matching_action_head import CategorySpecificLinear
+
+    class OneEmbodimentLinear(CategorySpecificLinear):
+        def forward(self, x: torch.Tensor, cat_ids: torch.Tensor) -> torch.Tensor:
+            if self.num_categories == 1:
+                return x @ self.W[0] + self.b[0]
+            return super().forward(x, cat_ids)
+
+    return CategorySpecificLinear, OneEmbodimentLinear
+
+
 def _action_head(config: Opt2VlaConfig):
     from lerobot.policies.groot.action_head.flow_matching_action_head import (
         FlowmatchingActionHead,
@@ -156,6 +172,10 @@ def _action_head(config: Opt2VlaConfig):
                                "final_dropout": False})
     with contextlib.redirect_stdout(io.StringIO()):  # the head prints its parameter counts
         head = FlowmatchingActionHead(head_config)
+    slow, fast = _one_embodiment_linear()
+    for module in head.modules():
+        if type(module) is slow:
+            module.__class__ = fast
     if torque_width:
         head.state_encoder = StateAndTorqueEncoder(head.state_encoder, kinematic_width, torque_width, config.width)
     return head
@@ -182,6 +202,7 @@ class Opt2VlaPolicy(PreTrainedPolicy):
             self.register_buffer(f"{key.replace('.', '_')}_mean", mean.reshape(dim))
             self.register_buffer(f"{key.replace('.', '_')}_std", std.reshape(dim).clamp_min(STD_FLOOR))
         self._encoders: dict[str, nn.Module] = {}
+        self._text_cache: dict[str, torch.Tensor] = {}
         if self.spec.train_backbone:
             self.vision_encoder, self.text_encoder = self._build_encoders()
         self._queue: deque[torch.Tensor] = deque(maxlen=CHUNK)
@@ -206,8 +227,17 @@ class Opt2VlaPolicy(PreTrainedPolicy):
         if VISION_TOKENS_KEY in batch and TEXT_TOKENS_KEY in batch:
             return batch[VISION_TOKENS_KEY], batch[TEXT_TOKENS_KEY]
         vision, text = self.encoders()
-        with torch.set_grad_enabled(self.spec.train_backbone and self.training):
-            return vision(batch[CAMERA_KEY]), text(list(batch["task"]))
+        if self.spec.train_backbone:
+            with torch.set_grad_enabled(self.training):
+                return vision(batch[CAMERA_KEY]), text(list(batch["task"]))
+        with torch.no_grad():
+            return vision(batch[CAMERA_KEY]), torch.cat([self._prompt_tokens(p) for p in batch["task"]])
+
+    def _prompt_tokens(self, prompt: str) -> torch.Tensor:
+        """A frozen text encoder's tokens of one prompt, computed once (a closed loop repeats its prompt)."""
+        if prompt not in self._text_cache:
+            self._text_cache[prompt] = self.encoders()[1]([prompt])
+        return self._text_cache[prompt]
 
     # --- the action model's inputs ----------------------------------------------------------------------------
     def _keep_dit_output(self, _module, _inputs, output) -> None:

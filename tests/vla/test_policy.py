@@ -124,3 +124,15 @@ def test_only_full_fine_tuning_changes_the_encoders(variant, trains, smoke_table
     after = _encoder_weights(policy)
     changed = any(not torch.equal(a, b) for a, b in zip(before, after, strict=True))
     assert changed == trains
+
+
+def test_the_one_embodiment_fast_path_computes_what_groot_computes() -> None:
+    from lerobot.policies.groot.action_head.flow_matching_action_head import CategorySpecificLinear
+
+    policy = _policy("C7")
+    layers = [m for m in policy.head.modules() if isinstance(m, CategorySpecificLinear)]
+    assert len(layers) == 7 and all(type(m) is not CategorySpecificLinear for m in layers)
+    for layer in layers:
+        x = torch.randn(3, 5, layer.W.shape[1])
+        ids = torch.zeros(3, dtype=torch.long)
+        torch.testing.assert_close(layer(x, ids), CategorySpecificLinear.forward(layer, x, ids))
