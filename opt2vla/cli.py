@@ -598,6 +598,31 @@ def eval_forces(
     console.print(f"written to {out_dir}/: force_tracking.json, force_tracking.md, figures, provenance.json")
 
 
+@eval_app.command("vla-offline")
+def eval_vla_offline(
+    preset: PresetOption = "local",
+    release: Annotated[str | None, typer.Option(help="NAME or NAME@VERSION the variants trained on; default: the "
+                                                     "preset's release, latest version")] = None,
+    variant: VlaVariantsOption = None,
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+    out: Annotated[Path, typer.Option(help="output folder")] = Path("results"),
+) -> None:
+    """The planner variants' offline pre-screen on their held-out episodes (end-effector target error, force
+    reference MAE, prompt-band agreement of the first chunk step): writes vla_offline.json / .md / .png and
+    vla_provenance.json. The variants must be trained (`opt2vla stage vla`)."""
+    from schemas.vla import variant_spec
+    from tasks.vla import offline_results
+
+    for name in variant or []:
+        variant_spec(name)
+    out_dir = check_writable(out, folder=True, what="the output folder")
+    url = _open_checked_store(store, s3_endpoint_url).url
+    offline_results(preset, url, release, variant, out_dir, "opt2vla " + " ".join(sys.argv[1:]))
+    print((out_dir / "vla_offline.md").read_text())
+    console.print(f"written to {out_dir}/: vla_offline.json, vla_offline.md, vla_offline.png, vla_provenance.json")
+
+
 @app.command("score")
 def score_command(
     files: Annotated[list[Path], typer.Argument(help="episode MCAP logs with the /palm_force topic (release or "

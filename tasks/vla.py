@@ -110,3 +110,37 @@ def train_vla(variant: str, config: VlaTrainingConfig, release: dict, features: 
             writer.summary.update({"variant": variant, "steps": config.steps,
                                    "final_flow_loss": trained.curves["flow_loss"][-1], **trained.offline})
     return ArtifactRef(stage=TRAINING_STAGE, digest=digest, store_url=store_url, summary=writer.manifest["summary"])
+
+
+def offline_results(preset_name: str, store_url: str, release_spec: str | None, variants: list[str] | None,
+                    out_dir: Path, command: str) -> dict:
+    """Collect the trained variants' offline metrics into ``vla_offline.json`` / ``.md`` / ``.png`` and
+    ``vla_provenance.json`` in ``out_dir``. Every variant must be trained already."""
+    from opt2vla.vla.report import offline_markdown, plot_offline
+    from schemas.errors import ConfigError
+    from schemas.presets import get_preset
+    from storage.releases import resolve_release
+
+    preset = get_preset(preset_name)
+    release = resolve_release(open_store(store_url), release_spec or preset.release.name)
+    spec = f"{release['name']}@{release['version']}"
+    features = existing(FEATURES_STAGE, features_digest(release, preset.vla.model), store_url)
+    table, digests = {}, {}
+    for variant in variants or list(preset.vla.variants):
+        ref = None if features is None else existing(
+            TRAINING_STAGE, training_digest(variant, preset.vla, release, features), store_url)
+        if ref is None:
+            raise ConfigError(f"no trained VLA {variant} on {spec} for preset {preset_name!r} in {store_url}: run "
+                              f"`opt2vla stage vla --preset {preset_name} --release {spec} --variant {variant}` first")
+        keys = ("ee_error_cm", "force_mae_n", "band_agreement", "validation_episodes")
+        table[variant] = {k: ref.summary[k] for k in keys} | {"train_steps": ref.summary["steps"]}
+        digests[variant] = ref.digest
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "vla_offline.json").write_text(json.dumps(table, indent=2))
+    (out_dir / "vla_offline.md").write_text(offline_markdown(table))
+    plot_offline(table, out_dir / "vla_offline.png")
+    (out_dir / "vla_provenance.json").write_text(json.dumps(
+        {"command": command, "preset": preset_name, "release": spec, "release_digest": release["digest"],
+         "seed": preset.vla.seed, "vla_features": features.digest, "vla_training": digests,
+         "config": preset.vla.model_dump(mode="json")}, indent=2))
+    return table

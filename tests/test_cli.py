@@ -19,7 +19,7 @@ HELP_COMMANDS = [[], ["scene"], ["scene", "render"], ["robot", "check"], ["bench
                  ["bench", "to"], ["bench", "factory"], ["bench", "ppo"], ["bench", "write"], ["bench", "shards"],
                  ["stage", "rollouts"], ["stage", "release"], ["eval", "forces"], ["dataset", "list"],
                  ["dataset", "info"], ["dataset", "pull"], ["dataset", "verify"], ["dataset", "diff"],
-                 ["artifacts", "fetch"], ["stage", "vla"], ["score"]]
+                 ["artifacts", "fetch"], ["stage", "vla"], ["score"], ["bench", "vla"], ["eval", "vla-offline"]]
 
 
 @pytest.mark.parametrize("command", HELP_COMMANDS)

@@ -63,6 +63,15 @@ def test_stage_vla_trains_each_variant_once_and_caches(prefect_api, tmp_path: Pa
         1, 3, 240, 320, dtype=torch.uint8), "task": ["Pick up the box gently."]}
     assert policy.select_action(batch).shape == (1, 14)  # raw image and prompt: the encoders run at inference
 
+    offline_run = subprocess.run([*CLI, "eval", "vla-offline", "--preset", "smoke", "--out", str(tmp_path / "res"),
+                                  *args], env=env, capture_output=True, text=True, timeout=300)
+    assert offline_run.returncode == 0, offline_run.stderr[-2000:]
+    table = json.loads((tmp_path / "res" / "vla_offline.json").read_text())
+    assert sorted(table) == ["C0", "C7"] and table["C7"]["train_steps"] == 4
+    assert table["C7"]["force_mae_n"] == offline["force_mae_n"]
+    provenance = json.loads((tmp_path / "res" / "vla_provenance.json").read_text())
+    assert provenance["vla_training"]["C7"] == trained["C7"]["digest"]
+
 
 def test_stage_vla_names_a_missing_release_and_an_unknown_variant(tmp_path: Path) -> None:
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
@@ -71,3 +80,9 @@ def test_stage_vla_names_a_missing_release_and_an_unknown_variant(tmp_path: Path
     assert "Traceback" not in missing.stderr
     unknown = _stage(["--variant", "C9", "--store", str(tmp_path / "store")], env)
     assert unknown.returncode != 0 and "unknown VLA variant 'C9'" in unknown.stderr
+    store_url = str(tmp_path / "store2")
+    _publish(write_release(tmp_path / "release"), store_url)
+    untrained = subprocess.run([*CLI, "eval", "vla-offline", "--preset", "smoke", "--release", NAME, "--store",
+                                store_url, "--out", str(tmp_path / "res")], env=env, capture_output=True, text=True)
+    assert untrained.returncode == 2 and "no trained VLA C0" in untrained.stderr and "opt2vla stage vla" in (
+        untrained.stderr)
