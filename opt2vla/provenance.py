@@ -30,8 +30,8 @@ _SCENES = ("opt2vla.robot", "opt2vla.skills", "opt2vla.geometry", "schemas.skill
 TO_GENERATION_PACKAGES = ("opt2vla.trajopt", *_SCENES, "schemas.trajopt", "schemas.to_generation", "schemas.tables")
 FCT_TRAINING_PACKAGES = ("opt2vla.control", "opt2vla.sim.batched", "opt2vla.evaluation.force_tracking", *_SCENES,
                          "schemas.control")  # the force-tracking evaluation picks the kept DAgger round
-ROLLOUT_PACKAGES = ("opt2vla.rollouts", "opt2vla.dataset", "opt2vla.control", "opt2vla.sim", "opt2vla.evaluation",
-                    *_SCENES, "schemas.dataset", "schemas.control")
+ROLLOUT_PACKAGES = ("opt2vla.rollouts", "opt2vla.dataset", "opt2vla.control", "opt2vla.sim",
+                    "opt2vla.evaluation.force_tracking", *_SCENES, "schemas.dataset", "schemas.control")
 RELEASE_PACKAGES = ("opt2vla.dataset", "schemas.dataset")
 VLA_FEATURES_PACKAGES = ("opt2vla.vla.encoders", "opt2vla.vla.features")
 VLA_TRAINING_PACKAGES = ("opt2vla.vla", "opt2vla.evaluation.protocol", "schemas.vla")

@@ -84,7 +84,7 @@ def _jpeg(image: np.ndarray) -> bytes:
     return out.getvalue()
 
 
-class _SimulationViews:
+class SimulationViews:
     """Each simulation's model (fetched once: a batch model copy costs ~50 ms) and a reused data refreshed per step."""
 
     def __init__(self, sim: BatchedSim):
@@ -111,7 +111,7 @@ def record_batch(skill: str, library: ReferenceLibrary, act: Actor, specs: list[
     frames: list[dict[str, list]] = [dict() for _ in specs]
     jpegs: list[list[tuple[float, bytes]]] = [[] for _ in specs]
     camera = CameraRenderer(model)
-    views = _SimulationViews(env.sim)
+    views = SimulationViews(env.sim)
     targets = library.target_force_n[trajectories]
 
     def capture(step: int, s: Sensing, ref: ReferenceSample, alive: np.ndarray) -> None:
@@ -143,7 +143,7 @@ def record_batch(skill: str, library: ReferenceLibrary, act: Actor, specs: list[
     return episodes
 
 
-def _capture(views: _SimulationViews, s: Sensing, ref, t_s: float, which: np.ndarray, robot_bodies: np.ndarray,
+def _capture(views: SimulationViews, s: Sensing, ref, t_s: float, which: np.ndarray, robot_bodies: np.ndarray,
              box_body: int | None, camera: CameraRenderer | None, logs: list[dict], frames: list[dict],
              jpegs: list[list], target_force_n: np.ndarray) -> None:
     """Append the 200 Hz log row of every recorded simulation and, with ``camera``, its 50 Hz dataset frame."""

@@ -1,0 +1,178 @@
+"""The closed loop of the appendix's "Execution and observations": VLA planner -> FCT controller -> physics.
+
+Rates: VLA inference at 5 Hz (a 16-step chunk, of which the 10 commands up to the next inference are issued), issued
+commands at 50 Hz (each held for 4 control steps), the FCT controller at 200 Hz, physics at 1 kHz with the PD inside.
+The chest camera is rendered when the planner needs a frame. For the first 1.8 s the controller follows the
+reference commands (the initialization, not scored); then the planner's commands replace the reference in the
+controller's observation (end-effector targets in the base frame and palm force references: what the release's
+``action`` holds). An episode ends at its horizon or on a fall; the trace from the start of VLA control is what the
+scoring protocol reads. Without a planner the loop is the ``oracle``: the reference commands throughout, through the
+same protocol (the hierarchy's upper bound).
+
+The environment is the controllers' own :class:`ForceTrackingEnv` under the evaluation protocol's reset noise; its
+lost-reference termination is switched off (the reference is not the command any more) and its library's durations
+are extended to the horizon (the reference holds its last knot beyond its end).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from opt2vla.control.env import ForceTrackingEnv
+from opt2vla.control.observations import group_terms
+from opt2vla.control.references import ReferenceLibrary, ReferenceSample
+from opt2vla.control.rollout import Actor, run_first_episodes
+from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
+from opt2vla.evaluation.protocol import EpisodeTrace
+from opt2vla.rollouts.recorder import SimulationViews
+from opt2vla.sim.batched import CONTROL_DT_S, Sensing
+from opt2vla.sim.render import CameraRenderer
+from schemas.control import ControlEnvConfig, Variant
+from schemas.dataset import CAMERA_KEY, DATASET_FPS
+from schemas.vla import CHUNK, HISTORY_SPACING_FRAMES
+
+INITIALIZATION_S = 1.8
+CONTROL_STEPS_PER_COMMAND = round(1.0 / (DATASET_FPS * CONTROL_DT_S))  # 4: commands at 50 Hz
+COMMANDS_PER_INFERENCE = 10  # 5 Hz inference
+HISTORY = 10
+HORIZON_AFTER_REFERENCE_S = {"box_pickup": 2.0, "shelf_push": 0.0, "wipe": 0.0}
+"""Our horizons: the scene's reference endpoint, plus 2 s for pickup. The paper's are 20 s (pickup), 15 s (shelf)
+and the reference endpoint (wipe) for its ~15 s references; ours are 4.6-6.2 s long, and the pickup slack gives a
+late grip time to lift, as the paper's 20 s does."""
+Planner = Callable[[dict], torch.Tensor]
+"""A batch (``observation.state`` (B, 10, 78) raw history at 200 ms spacing, the chest image (B, 3, 240, 320) uint8,
+``task`` prompts) -> a chunk (B, 16, 14) of actions in the release's units (``Opt2VlaPolicy.predict_action_chunk``)."""
+
+
+@dataclass(frozen=True)
+class ClosedLoopEpisode:
+    """One evaluation episode: a library trajectory (the scene's placement and reset, and the reference commands
+    of the initialization and the oracle), the appearance, and the prompt."""
+
+    trajectory: int
+    appearance: int
+    prompt: str
+    band: str
+
+
+class HorizonLibrary(ReferenceLibrary):
+    """A reference library whose trajectories last ``extra_s`` longer (their last knot held), so an episode can run
+    to the evaluation horizon."""
+
+    def __init__(self, library: ReferenceLibrary, extra_s: float):
+        self.__dict__.update(library.__dict__)
+        self.extra_s = extra_s
+
+    def duration_s(self, index: np.ndarray) -> np.ndarray:
+        return super().duration_s(index) + self.extra_s
+
+
+def _command_columns(variant: Variant) -> tuple[slice, slice]:
+    """Where ``ref_ee_pos`` (12) and ``ref_contact_force`` (2) sit in the actor's observation."""
+    offsets, start = {}, 0
+    for term in group_terms(variant)["policy"]:
+        offsets[term.name] = slice(start, start + term.dim)
+        start += term.dim
+    return offsets["ref_ee_pos"], offsets["ref_contact_force"]
+
+
+def _state_vector(s: Sensing) -> np.ndarray:
+    """The release's ``observation.state`` (78) of every simulation, as the recorder writes it."""
+    return np.concatenate([s.joint_pos, s.joint_vel, s.base_ang_vel_local, s.projected_gravity, s.arm_torque], 1)
+
+
+class _ClosedLoop:
+    """The actor and step hook of :func:`run_first_episodes` for one batch of episodes."""
+
+    def __init__(self, env: ForceTrackingEnv, controller: Actor, planner: Planner | None, prompts: list[str]):
+        self.env, self.controller, self.planner, self.prompts = env, controller, planner, prompts
+        self.ee_cols, self.force_cols = _command_columns(env.variant)
+        self.step = 0
+        self.start_step = math.ceil(INITIALIZATION_S / CONTROL_DT_S - 1e-9)
+        self.states: list[np.ndarray] = []  # 50 Hz, (N, 78) each
+        self.issued: list[np.ndarray] = []  # per control step, (N, 2)
+        self.chunk: np.ndarray | None = None
+        self.command = np.zeros((env.num_envs, 14))
+        self.views = SimulationViews(env.sim) if planner is not None else None
+        self.camera = CameraRenderer(env.sim.model) if planner is not None else None
+
+    def close(self) -> None:
+        if self.camera is not None:
+            self.camera.close()
+
+    def _history(self) -> torch.Tensor:
+        """The last 10 states at 200 ms spacing, oldest first, the first state repeated where there is none."""
+        k = len(self.states) - 1
+        rows = [max(0, k - HISTORY_SPACING_FRAMES * i) for i in range(HISTORY - 1, -1, -1)]
+        return torch.from_numpy(np.stack([self.states[r] for r in rows], 1)).float()
+
+    def _images(self) -> torch.Tensor:
+        frames = []
+        for e in range(self.env.num_envs):
+            model, data = self.views(e)
+            frames.append(torch.from_numpy(self.camera.render(data, model).copy()).permute(2, 0, 1))
+        return torch.stack(frames)
+
+    def act(self, env: ForceTrackingEnv, obs: TensorDict) -> torch.Tensor:
+        policy_obs = obs["policy"].clone()
+        vla_step = self.step - self.start_step
+        if self.planner is None or vla_step < 0:  # the reference commands, as the observation holds them
+            self.command = torch.cat([policy_obs[:, self.ee_cols], policy_obs[:, self.force_cols]], 1).numpy()
+        elif vla_step % CONTROL_STEPS_PER_COMMAND == 0:
+            k = vla_step // CONTROL_STEPS_PER_COMMAND
+            if k % COMMANDS_PER_INFERENCE == 0:
+                batch = {"observation.state": self._history(), CAMERA_KEY: self._images(), "task": self.prompts}
+                self.chunk = np.asarray(self.planner(batch), dtype=float)
+            self.command = self.chunk[:, min(k % COMMANDS_PER_INFERENCE, CHUNK - 1)]
+        if self.planner is not None and vla_step >= 0:
+            policy_obs[:, self.ee_cols] = torch.from_numpy(self.command[:, :12]).float()
+            policy_obs[:, self.force_cols] = torch.from_numpy(self.command[:, 12:]).float()
+        self.issued.append(self.command[:, 12:].copy())
+        self.step += 1
+        commanded = obs.clone()
+        commanded["policy"] = policy_obs
+        return self.controller(env, commanded)
+
+    def after_step(self, step: int, s: Sensing, ref: ReferenceSample, alive: np.ndarray) -> None:
+        if step % CONTROL_STEPS_PER_COMMAND == 0:
+            self.states.append(_state_vector(s))
+
+
+def run_closed_loop(skill: str, library: ReferenceLibrary, controller: Actor, planner: Planner | None,
+                    episodes: list[ClosedLoopEpisode], seed: int) -> list[EpisodeTrace]:
+    """Run ``episodes`` as one batch (one simulation each) with ``controller`` (the FCT student's
+    :func:`policy_actor`; the oracle may also use the privileged teacher) reading the issued commands in its
+    ``policy`` observation, and return each one's trace from the start of VLA control. The same ``seed`` and the
+    same trajectories give the same initial resets (the three prompts of a scene run in separate batches with the
+    same seed)."""
+    horizon = HorizonLibrary(library, HORIZON_AFTER_REFERENCE_S[skill])
+    trajectories = np.array([e.trajectory for e in episodes])
+    config = ControlEnvConfig(randomization=EVALUATION_RANDOMIZATION, max_ee_error_m=math.inf)
+    env = ForceTrackingEnv(skill, horizon, Variant.FCT, len(episodes), config, seed=seed, n_workers=1,
+                           trajectories=trajectories, scene_overrides=[{"appearance": e.appearance} for e in episodes])
+    loop = _ClosedLoop(env, controller, planner, [e.prompt for e in episodes])
+    try:
+        loop.after_step(0, env.sim.sense(), env.current_references(), np.ones(len(episodes), dtype=bool))
+        outcomes = run_first_episodes(env, loop.act, after_step=loop.after_step)
+    finally:
+        loop.close()
+        env.close()
+    issued = np.stack(loop.issued, 1)  # (N, steps, 2): row k is the command executed during control step k + 1
+    traces = []
+    for e, (episode, outcome) in enumerate(zip(episodes, outcomes, strict=True)):
+        start = loop.start_step
+        n = len(outcome.palm_force_n)
+        traces.append(EpisodeTrace(
+            skill=skill, prompt_band=episode.band, issued_force_n=issued[e, start:n],
+            measured_force_n=np.asarray(outcome.palm_force_n)[start:].reshape(-1, 2),
+            ee_pos=np.asarray(outcome.ee_pos)[start:].reshape(-1, 4, 3),
+            object_pose=np.asarray(outcome.object_pose)[start:].reshape(-1, 7) if outcome.object_pose else None,
+            scene=library.scenes[episode.trajectory] | {"appearance": episode.appearance},
+            terminated_early=outcome.fell))
+    return traces

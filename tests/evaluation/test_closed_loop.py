@@ -1,0 +1,80 @@
+"""The closed loop's rates and hand-over, and the oracle (reference commands, the privileged teacher as the
+controller) passing each skill's task gate through the scoring protocol."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from opt2vla.control.references import ReferenceLibrary
+from opt2vla.control.rollout import teacher_actor
+from opt2vla.evaluation.closed_loop import (
+    COMMANDS_PER_INFERENCE,
+    CONTROL_STEPS_PER_COMMAND,
+    INITIALIZATION_S,
+    ClosedLoopEpisode,
+    run_closed_loop,
+)
+from opt2vla.evaluation.protocol import score_episode
+from opt2vla.sim.batched import CONTROL_DT_S
+from opt2vla.trajopt.library import Case, solve_group, tables
+from opt2vla.vla.policy import Opt2VlaConfig, Opt2VlaPolicy
+from schemas.skills import BoxPickupParams, ShelfPushParams, WipeParams
+from schemas.trajopt import TrajOptConfig
+
+CASES = {"wipe": Case("wipe", WipeParams(), 10.0), "shelf_push": Case("shelf_push", ShelfPushParams(), 10.0),
+         "box_pickup": Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), 10.0)}
+
+
+def _library(skill: str) -> ReferenceLibrary:
+    knots, _ = tables(solve_group([CASES[skill]], TrajOptConfig()))
+    return ReferenceLibrary(knots)
+
+
+EPISODE = ClosedLoopEpisode(trajectory=0, appearance=1, prompt="Wipe the table with firm pressure.", band="firm")
+
+
+@pytest.mark.parametrize("skill", sorted(CASES))
+def test_the_oracle_with_the_teacher_passes_each_task_gate(skill: str) -> None:
+    [trace] = run_closed_loop(skill, _library(skill), teacher_actor, None, [EPISODE], seed=123)
+    score = score_episode(trace)
+    assert score.task and not trace.terminated_early
+    assert score.windows and score.band  # the reference's 10 N is inside the firm band
+
+
+class _CountingPlanner:
+    """A real (untrained) planner whose calls and chunks are kept."""
+
+    def __init__(self) -> None:
+        torch.manual_seed(0)
+        self.policy = Opt2VlaPolicy(Opt2VlaConfig(variant="C7", device="cpu", width=32, heads=2, dit_layers=1))
+        self.policy.eval()
+        self.batches: list[dict] = []
+        self.chunks: list[torch.Tensor] = []
+
+    def __call__(self, batch: dict) -> torch.Tensor:
+        self.batches.append(batch)
+        chunk = self.policy.predict_action_chunk(batch)
+        chunk[..., 12:] = 7.0 + len(self.chunks)  # a recognizable force per inference
+        self.chunks.append(chunk)
+        return chunk
+
+
+def test_commands_switch_to_the_planner_after_the_initialization_at_5_and_50_hz() -> None:
+    library = _library("wipe")
+    planner = _CountingPlanner()
+    [trace] = run_closed_loop("wipe", library, teacher_actor, planner, [EPISODE], seed=123)
+    steps = len(trace.issued_force_n)
+    duration = library.duration_s(np.array([0]))[0]
+    assert steps == int(np.ceil(duration / CONTROL_DT_S)) - round(INITIALIZATION_S / CONTROL_DT_S)
+    per_inference = CONTROL_STEPS_PER_COMMAND * COMMANDS_PER_INFERENCE  # 40 control steps = 200 ms
+    assert len(planner.batches) == int(np.ceil(steps / per_inference))
+    for i in range(len(planner.chunks)):  # every control step of inference i issues that chunk's force
+        np.testing.assert_allclose(trace.issued_force_n[i * per_inference:(i + 1) * per_inference], 7.0 + i)
+    batch = planner.batches[1]
+    assert batch["observation.state"].shape == (1, 10, 78) and batch["observation.images.chest"].shape == (
+        1, 3, 240, 320)
+    assert batch["observation.images.chest"].dtype == torch.uint8 and batch["task"] == [EPISODE.prompt]
+    history = planner.batches[0]["observation.state"][0]
+    assert not torch.equal(history[-1], history[0])  # 1.8 s of states: the history is filled
