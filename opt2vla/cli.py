@@ -623,6 +623,36 @@ def eval_vla_offline(
     console.print(f"written to {out_dir}/: vla_offline.json, vla_offline.md, vla_offline.png, vla_provenance.json")
 
 
+@eval_app.command("vla")
+def eval_vla(
+    preset: PresetOption = "local",
+    release: Annotated[str | None, typer.Option(help="NAME or NAME@VERSION the variants trained on; default: the "
+                                                     "preset's release, latest version")] = None,
+    variant: VlaVariantsOption = None,
+    scenes: Annotated[int, typer.Option(min=1, help="scenes per skill (the paper's 10)")] = 10,
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+    out: Annotated[Path, typer.Option(help="output folder")] = Path("results/vla"),
+) -> None:
+    """Closed-loop evaluation with the paper's protocol: each variant plans at 5 Hz from the chest camera, the
+    prompt and the state/torque history, the skill's FCT controller executes at 200 Hz; scenes x three prompts per
+    skill (simulator seed 123, inference seed 0), scored by command windows, prompt band and mean force. Rows:
+    `oracle` (the FCT controller on the reference commands), `oracle_teacher` (the privileged teacher on them) and
+    the variants. Writes Tables II-IV (JSON, Markdown), per-episode scores, failure breakdown, heatmaps."""
+    from schemas.vla import variant_spec
+    from tasks.vla_evaluation import evaluate_vla
+
+    for name in variant or []:
+        variant_spec(name)
+    out_dir = check_writable(out, folder=True, what="the output folder")
+    url = _open_checked_store(store, s3_endpoint_url).url
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    evaluate_vla(preset, url, release, variant, out_dir, "opt2vla " + " ".join(sys.argv[1:]), scenes=scenes)
+    print((out_dir / "closed_loop.md").read_text())
+    console.print(f"written to {out_dir}/: closed_loop.json, closed_loop_tracking.json, closed_loop.md, "
+                  "closed_loop_episodes.json, closed_loop_failures.json, closed_loop_heatmaps.png, provenance.json")
+
+
 @app.command("score")
 def score_command(
     files: Annotated[list[Path], typer.Argument(help="episode MCAP logs with the /palm_force topic (release or "

@@ -19,7 +19,8 @@ HELP_COMMANDS = [[], ["scene"], ["scene", "render"], ["robot", "check"], ["bench
                  ["bench", "to"], ["bench", "factory"], ["bench", "ppo"], ["bench", "write"], ["bench", "shards"],
                  ["stage", "rollouts"], ["stage", "release"], ["eval", "forces"], ["dataset", "list"],
                  ["dataset", "info"], ["dataset", "pull"], ["dataset", "verify"], ["dataset", "diff"],
-                 ["artifacts", "fetch"], ["stage", "vla"], ["score"], ["bench", "vla"], ["eval", "vla-offline"]]
+                 ["artifacts", "fetch"], ["stage", "vla"], ["score"], ["bench", "vla"], ["eval", "vla-offline"],
+                 ["eval", "vla"]]
 
 
 @pytest.mark.parametrize("command", HELP_COMMANDS)

@@ -1,0 +1,134 @@
+"""Tables II-IV of the paper and the failure breakdown from scored closed-loop episodes.
+
+``Scores`` = ``{row: {skill: {band: [EpisodeScore, ...]}}}``, a row being a VLA variant or an oracle. Success rates
+are over every episode (early-terminated and windowless ones included); ``band`` is Table III's cumulative
+"+ band" (task gate and prompt band), ``joint`` adds the mean-force gate.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from opt2vla.evaluation.protocol import (  # noqa: E402
+    EpisodeScore,
+    overall_tracking_errors,
+    success_rates,
+    tracking_errors,
+)
+from opt2vla.evaluation.report import SKILL_TITLES  # noqa: E402
+
+Scores = dict[str, dict[str, dict[str, list[EpisodeScore]]]]
+PAPER_C7_JOINT = {"box_pickup": 0.767, "shelf_push": 0.70, "wipe": 1.0, "overall": 0.822}
+
+
+def _rates(scores: list[EpisodeScore]) -> dict:
+    r = success_rates(scores)
+    return {"task": r.task, "band": r.task_band, "joint": r.joint, "episodes": r.episodes,
+            "terminated_early": r.terminated_early}
+
+
+def closed_loop_table(scores: Scores) -> dict:
+    """``{row: {skill: {gentle|firm|strong|avg: {task, band, joint, ...}}, "overall": {...}}}``."""
+    table: dict = {}
+    for row, by_skill in scores.items():
+        everything = []
+        for skill, by_band in by_skill.items():
+            cells = {band: _rates(s) for band, s in by_band.items()}
+            pooled = [s for band_scores in by_band.values() for s in band_scores]
+            table.setdefault(row, {})[skill] = cells | {"avg": _rates(pooled)}
+            everything += pooled
+        table[row]["overall"] = _rates(everything)
+    return table
+
+
+def tracking_table(scores: Scores) -> dict:
+    """Table IV: ``{row: {skill | "overall": {mae_n, mean_force_error_n, episodes}}}`` over the episodes with a
+    window."""
+    table: dict = {}
+    for row, by_skill in scores.items():
+        per_skill = {skill: tracking_errors([s for b in by_band.values() for s in b])
+                     for skill, by_band in by_skill.items()}
+        per_skill["overall"] = overall_tracking_errors(list(per_skill.values()))
+        table[row] = {k: {"mae_n": e.mae_n, "mean_force_error_n": e.mean_force_error_n, "episodes": e.episodes}
+                      for k, e in per_skill.items()}
+    return table
+
+
+def failure_breakdown(scores: Scores, row: str) -> dict[str, int]:
+    """Episodes of ``row`` by the first gate they miss (``joint`` for the successful ones)."""
+    counts = Counter(s.first_unmet or "joint" for by_band in scores[row].values() for b in by_band.values()
+                     for s in b)
+    return {gate: counts.get(gate, 0) for gate in ("task", "band", "mean_force", "joint")}
+
+
+def _pct(value: float) -> str:
+    return f"{100 * value:.1f}"
+
+
+def _num(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.2f}"
+
+
+def markdown(table: dict, tracking: dict) -> str:
+    skills = [s for s in next(iter(table.values())) if s != "overall"]
+    lines = ["### Joint success rate (%), Table II", "",
+             "| Row | " + " | ".join(SKILL_TITLES[s] for s in skills) + " | Overall |",
+             "|---" * (len(skills) + 2) + "|"]
+    for row, by_skill in table.items():
+        lines.append(f"| {row} | " + " | ".join(_pct(by_skill[s]["avg"]["joint"]) for s in skills)
+                     + f" | {_pct(by_skill['overall']['joint'])} |")
+    lines += ["", "### Per prompt (task / + band / joint, %), Table III", "",
+              "| Row | Task | Gentle | Firm | Strong | Avg. |", "|---|---|---|---|---|---|"]
+    for row, by_skill in table.items():
+        for s in skills:
+            cells = [" / ".join(_pct(by_skill[s][b][k]) for k in ("task", "band", "joint"))
+                     for b in ("gentle", "firm", "strong", "avg")]
+            lines.append(f"| {row} | {SKILL_TITLES[s]} | " + " | ".join(cells) + " |")
+    lines += ["", "### Force tracking over the command windows (N), Table IV", "",
+              "| Row | " + " | ".join(f"{SKILL_TITLES[s]} MAE / mean err. / n" for s in skills)
+              + " | Overall MAE / mean err. / n |", "|---" * (len(skills) + 2) + "|"]
+    for row, by_skill in tracking.items():
+        cells = [f"{_num(by_skill[s]['mae_n'])} / {_num(by_skill[s]['mean_force_error_n'])} / "
+                 f"{by_skill[s]['episodes']}" for s in [*skills, "overall"]]
+        lines.append(f"| {row} | " + " | ".join(cells) + " |")
+    note = ("Scored with the paper's protocol (`opt2vla/evaluation/protocol.py`) from the start of VLA control. "
+            "`oracle`: the FCT controller driven by the reference commands; `oracle_teacher`: the privileged "
+            f"teacher on the same references. Paper's C7 joint SR: {PAPER_C7_JOINT}.")
+    return "\n".join(lines) + f"\n\n{note}\n"
+
+
+def plot_heatmaps(scores: Scores, out: Path) -> Path:
+    """Episode mean-force error and pointwise MAE (N) by row × skill × prompt, with the contributing counts."""
+    rows = list(scores)
+    columns = [(skill, band) for skill in scores[rows[0]] for band in scores[rows[0]][skill]]
+    fig, axes = plt.subplots(1, 2, figsize=(1.1 * len(columns) + 3, 0.5 * len(rows) + 2.5))
+    for ax, (key, title) in zip(axes, (("mean_force_error_n", "episode mean-force error (N)"),
+                                       ("mae_n", "pointwise MAE (N)")), strict=True):
+        values = np.full((len(rows), len(columns)), np.nan)
+        counts = np.zeros_like(values, dtype=int)
+        for i, row in enumerate(rows):
+            for j, (skill, band) in enumerate(columns):
+                errors = tracking_errors(scores[row][skill][band])
+                counts[i, j] = errors.episodes
+                if getattr(errors, key) is not None:
+                    values[i, j] = getattr(errors, key)
+        image = ax.imshow(values, cmap="viridis")
+        for i in range(len(rows)):
+            for j in range(len(columns)):
+                label = "—" if np.isnan(values[i, j]) else f"{values[i, j]:.1f}"
+                ax.text(j, i, f"{label}\nn={counts[i, j]}", ha="center", va="center", fontsize=7, color="w")
+        ax.set_xticks(range(len(columns)), [f"{s[:5]}\n{b}" for s, b in columns], fontsize=7)
+        ax.set_yticks(range(len(rows)), rows)
+        ax.set_title(title)
+        fig.colorbar(image, ax=ax, shrink=0.7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -1,0 +1,52 @@
+"""The closed-loop evaluation's scene set, as the appendix defines it: ten reference-defined scenes per skill, each of
+the skill's five appearances assigned to two of them, and the three prompts of a scene run from the same reset.
+
+A scene is one placement of the skill's reference library (its TO scene: pose, mass, table height); the reference
+trajectory of each prompt is that placement's trajectory whose force is nearest the middle of the prompt's nominal
+band (it gives the 1.8 s initialization's commands and the oracle's). With fewer than ten placements in a library
+(the local preset has 3-5), placements repeat with other appearances. The scenes are not held out from the release by
+placement (the release samples the same library); they differ from its episodes in appearance assignment and in
+the reset noise (simulator seed 123), as the paper's scenes come from "observed training-appearance families".
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from opt2vla.control.references import ReferenceLibrary
+from opt2vla.evaluation.closed_loop import ClosedLoopEpisode
+from schemas.dataset import FORCE_BANDS, prompt
+from schemas.skills import N_APPEARANCES
+
+SCENES_PER_SKILL = 10
+SIMULATOR_SEED = 123
+INFERENCE_SEED = 0
+BANDS = tuple(FORCE_BANDS)
+
+
+def _band_force(band: str) -> float:
+    low, high = FORCE_BANDS[band]
+    return (low + high) / 2
+
+
+def scene_set(skill: str, library: ReferenceLibrary,
+              scenes: int = SCENES_PER_SKILL) -> dict[str, list[ClosedLoopEpisode]]:
+    """Per prompt band, the ``scenes`` episodes in scene order (scene k of every band shares placement,
+    appearance and, run with the same seed, its reset)."""
+    keys = [json.dumps({k: v for k, v in s.items() if k != "appearance"}, sort_keys=True) for s in library.scenes]
+    placements = list(dict.fromkeys(keys))
+    out: dict[str, list[ClosedLoopEpisode]] = {}
+    for band in BANDS:
+        episodes = []
+        for k in range(scenes):
+            candidates = np.flatnonzero(np.array(keys) == placements[k % len(placements)])
+            forces = library.target_force_n[candidates]
+            trajectory = int(candidates[np.argmin(np.abs(forces - _band_force(band)))])
+            episodes.append(ClosedLoopEpisode(trajectory=trajectory, appearance=(k // 2) % N_APPEARANCES,
+                                              prompt=prompt(skill, _band_force(band)), band=band))
+        out[band] = episodes
+    return out
+
+

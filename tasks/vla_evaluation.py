@@ -1,0 +1,103 @@
+"""Closed-loop evaluation of a preset's trained VLA variants with the paper's protocol, plus the oracles."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+from rich.progress import track
+
+from opt2vla.control.rollout import policy_actor, teacher_actor
+from opt2vla.evaluation.closed_loop import run_closed_loop
+from opt2vla.evaluation.closed_loop_report import (
+    Scores,
+    closed_loop_table,
+    failure_breakdown,
+    markdown,
+    plot_heatmaps,
+    tracking_table,
+)
+from opt2vla.evaluation.protocol import score_episode
+from opt2vla.evaluation.scenes import INFERENCE_SEED, SCENES_PER_SKILL, SIMULATOR_SEED, scene_set
+from schemas.control import Variant
+from schemas.errors import ConfigError
+from schemas.presets import get_preset
+from schemas.skills import SKILLS
+from storage import fetch_artifact, open_store
+from storage.releases import resolve_release
+from tasks.fct_training import existing_controller
+from tasks.to_generation import existing_library, load_library
+from tasks.vla import FEATURES_STAGE, TRAINING_STAGE, existing, features_digest, training_digest
+
+
+def _planners(preset_name: str, store_url: str, release: dict, variants: list[str], tmp: Path) -> tuple[dict, dict]:
+    """The trained policies of ``variants`` (loaded with LeRobot's ``from_pretrained``) and their digests."""
+    from opt2vla.vla.policy import Opt2VlaPolicy
+
+    preset = get_preset(preset_name)
+    features = existing(FEATURES_STAGE, features_digest(release, preset.vla.model), store_url)
+    planners, digests = {}, {}
+    for variant in variants:
+        ref = None if features is None else existing(
+            TRAINING_STAGE, training_digest(variant, preset.vla, release, features), store_url)
+        if ref is None:
+            raise ConfigError(f"no trained VLA {variant} on {release['name']}@{release['version']} for preset "
+                              f"{preset_name!r}: run `opt2vla stage vla --preset {preset_name} --variant {variant}`")
+        folder = fetch_artifact(open_store(store_url), TRAINING_STAGE, ref.digest, tmp / variant)
+        planners[variant] = Opt2VlaPolicy.from_pretrained(folder / "policy")
+        digests[variant] = ref.digest
+    return planners, digests
+
+
+def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, variants: list[str] | None,
+                 out_dir: Path, command: str, scenes: int = SCENES_PER_SKILL) -> dict:
+    """Every row (``oracle``, ``oracle_teacher``, the variants) on every skill's scene set and prompt; writes
+    ``closed_loop.json`` (Tables II/III), ``closed_loop_tracking.json`` (Table IV), ``closed_loop.md``,
+    ``closed_loop_episodes.json``, ``closed_loop_failures.json``, ``closed_loop_heatmaps.png`` and
+    ``provenance.json`` into ``out_dir``."""
+    preset = get_preset(preset_name)
+    store = open_store(store_url)
+    release = resolve_release(store, release_spec or preset.release.name)
+    variants = list(variants or preset.vla.variants)
+    scores: Scores = {}
+    digests: dict = {"release": release["digest"], "controllers": {}, "libraries": {}}
+    with tempfile.TemporaryDirectory(prefix="eval_vla_") as tmp:
+        planners, digests["vla_training"] = _planners(preset_name, store_url, release, variants, Path(tmp))
+        for skill in SKILLS:
+            library_ref = existing_library(preset.to_generation[skill], store_url)
+            controller_ref = None if library_ref is None else existing_controller(
+                skill, Variant.FCT, preset.fct_training, library_ref, store_url)
+            if controller_ref is None:
+                raise ConfigError(f"no {skill} FCT controller for preset {preset_name!r}: run `opt2vla stage fct "
+                                  f"--skill {skill} --variant FCT --preset {preset_name}` first")
+            library = load_library(library_ref)
+            store.get_file(f"{controller_ref.key_prefix}policy.pt", Path(tmp) / f"{skill}.pt")
+            student = policy_actor(torch.jit.load(str(Path(tmp) / f"{skill}.pt")))
+            digests["libraries"][skill], digests["controllers"][skill] = library_ref.digest, controller_ref.digest
+            rows = {"oracle": (student, None), "oracle_teacher": (teacher_actor, None)} | {
+                v: (student, planners[v].predict_action_chunk) for v in variants}
+            batches = [(row, band, eps) for row in rows for band, eps in scene_set(skill, library, scenes).items()]
+            for row, band, episodes in track(batches, description=f"closed loop {skill}"):
+                torch.manual_seed(INFERENCE_SEED)
+                controller, planner = rows[row]
+                traces = run_closed_loop(skill, library, controller, planner, episodes, seed=SIMULATOR_SEED)
+                scores.setdefault(row, {}).setdefault(skill, {})[band] = [score_episode(t) for t in traces]
+    table, tracking = closed_loop_table(scores), tracking_table(scores)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "closed_loop.json").write_text(json.dumps(table, indent=1))
+    (out_dir / "closed_loop_tracking.json").write_text(json.dumps(tracking, indent=1))
+    (out_dir / "closed_loop.md").write_text(markdown(table, tracking))
+    (out_dir / "closed_loop_episodes.json").write_text(json.dumps(
+        {row: {skill: {band: [asdict(s) | {"joint": s.joint} for s in b] for band, b in by_band.items()}
+               for skill, by_band in by_skill.items()} for row, by_skill in scores.items()}))
+    (out_dir / "closed_loop_failures.json").write_text(json.dumps(
+        {row: failure_breakdown(scores, row) for row in scores}, indent=1))
+    plot_heatmaps(scores, out_dir / "closed_loop_heatmaps.png")
+    (out_dir / "provenance.json").write_text(json.dumps(
+        {"command": command, "preset": preset_name, "release": f"{release['name']}@{release['version']}",
+         "simulator_seed": SIMULATOR_SEED, "inference_seed": INFERENCE_SEED, "scenes_per_skill": scenes,
+         "digests": digests}, indent=1))
+    return table

@@ -1,0 +1,67 @@
+"""The scene set follows the appendix (ten scenes, each appearance twice, the same scenes for the three prompts) and
+the closed-loop tables aggregate scored episodes with early-terminated and windowless ones in the denominators."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from opt2vla.evaluation.closed_loop_report import (
+    closed_loop_table,
+    failure_breakdown,
+    markdown,
+    plot_heatmaps,
+    tracking_table,
+)
+from opt2vla.evaluation.protocol import EpisodeScore
+from opt2vla.evaluation.scenes import scene_set
+from schemas.dataset import band_of
+
+
+def test_ten_scenes_per_prompt_each_appearance_twice(library) -> None:
+    scenes = scene_set("box_pickup", library)
+    assert list(scenes) == ["gentle", "firm", "strong"] and all(len(s) == 10 for s in scenes.values())
+    for band, episodes in scenes.items():
+        assert sorted(e.appearance for e in episodes) == sorted(list(range(5)) * 2)
+        assert all(e.band == band and band_of(library.target_force_n[e.trajectory]) in ("firm", "strong")
+                   for e in episodes)  # the fixture's library holds 8 and 14 N only: the nearest of them
+        assert all(e.prompt.startswith("Pick up the box") for e in episodes)
+    assert [e.appearance for e in scenes["gentle"]] == [e.appearance for e in scenes["strong"]]
+    assert {e.trajectory for e in scenes["gentle"]} == {0} and {e.trajectory for e in scenes["strong"]} == {1}
+
+
+def _score(task: bool, band: bool, mean: bool, windows: int = 1, early: bool = False) -> EpisodeScore:
+    first = None if task and band and mean else ("task" if not task else "band" if not band else "mean_force")
+    return EpisodeScore(skill="wipe", prompt_band="firm", task=task, band=band, mean_force=mean, first_unmet=first,
+                        windows=((0, 10),) if windows else (), window_samples=10 * windows, hands=(1,),
+                        issued_mean_n=(10.0,) if windows else None, measured_mean_n=(12.0,) if windows else None,
+                        pointwise_mae_n=(3.0,) if windows else None, terminated_early=early)
+
+
+def test_tables_count_every_episode_and_table_iv_only_windows(tmp_path) -> None:
+    episodes = [_score(True, True, True), _score(True, False, False), _score(False, False, False, windows=0),
+                _score(False, False, False, early=True)]
+    scores = {"C7": {"wipe": {"gentle": episodes[:2], "firm": episodes[2:], "strong": episodes[:1]}}}
+    table = closed_loop_table(scores)
+    assert table["C7"]["wipe"]["firm"] == {"task": 0.0, "band": 0.0, "joint": 0.0, "episodes": 2,
+                                          "terminated_early": 1}
+    assert table["C7"]["wipe"]["avg"]["joint"] == pytest.approx(2 / 5) and table["C7"]["overall"]["episodes"] == 5
+    assert table["C7"]["wipe"]["avg"]["band"] == pytest.approx(2 / 5)  # cumulative: task and band
+    tracking = tracking_table(scores)
+    assert tracking["C7"]["wipe"] == {"mae_n": 3.0, "mean_force_error_n": 2.0, "episodes": 4}  # no-window excluded
+    assert failure_breakdown(scores, "C7") == {"task": 2, "band": 1, "mean_force": 0, "joint": 2}
+    text = markdown(table, tracking)
+    assert "| C7 | 40.0 | 40.0 |" in text and "Table IV" in text
+    assert plot_heatmaps(scores, tmp_path / "h.png").stat().st_size > 0
+    json.dumps(table)
+
+
+def test_eval_vla_without_trained_variants_is_one_line(tmp_path) -> None:
+    done = subprocess.run([sys.executable, "-m", "opt2vla.cli", "eval", "vla", "--store", str(tmp_path / "s"),
+                           "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "no release 'g1-force-local'" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out" / "closed_loop.json").exists()
