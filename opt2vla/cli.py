@@ -598,11 +598,23 @@ def eval_forces(
     console.print(f"written to {out_dir}/: force_tracking.json, force_tracking.md, figures, provenance.json")
 
 
+TrainedOnOption = Annotated[str | None, typer.Option("--release", help=(
+    "NAME or NAME@VERSION the variants trained on; default: the preset's release, latest version"))]
+
+
+def _checked_vla_inputs(variant: list[str] | None, out: Path, store: str, endpoint: str | None) -> tuple[Path, str]:
+    """Validate the variants and the output folder and open the store: (output folder, store URL)."""
+    from schemas.vla import variant_spec
+
+    for name in variant or []:
+        variant_spec(name)
+    return check_writable(out, folder=True, what="the output folder"), _open_checked_store(store, endpoint).url
+
+
 @eval_app.command("vla-offline")
 def eval_vla_offline(
     preset: PresetOption = "local",
-    release: Annotated[str | None, typer.Option(help="NAME or NAME@VERSION the variants trained on; default: the "
-                                                     "preset's release, latest version")] = None,
+    release: TrainedOnOption = None,
     variant: VlaVariantsOption = None,
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
@@ -611,13 +623,9 @@ def eval_vla_offline(
     """The planner variants' offline pre-screen on their held-out episodes (end-effector target error, force
     reference MAE, prompt-band agreement of the first chunk step): writes vla_offline.json / .md / .png and
     vla_provenance.json. The variants must be trained (`opt2vla stage vla`)."""
-    from schemas.vla import variant_spec
     from tasks.vla import offline_results
 
-    for name in variant or []:
-        variant_spec(name)
-    out_dir = check_writable(out, folder=True, what="the output folder")
-    url = _open_checked_store(store, s3_endpoint_url).url
+    out_dir, url = _checked_vla_inputs(variant, out, store, s3_endpoint_url)
     offline_results(preset, url, release, variant, out_dir, "opt2vla " + " ".join(sys.argv[1:]))
     print((out_dir / "vla_offline.md").read_text())
     console.print(f"written to {out_dir}/: vla_offline.json, vla_offline.md, vla_offline.png, vla_provenance.json")
@@ -626,8 +634,7 @@ def eval_vla_offline(
 @eval_app.command("vla")
 def eval_vla(
     preset: PresetOption = "local",
-    release: Annotated[str | None, typer.Option(help="NAME or NAME@VERSION the variants trained on; default: the "
-                                                     "preset's release, latest version")] = None,
+    release: TrainedOnOption = None,
     variant: VlaVariantsOption = None,
     scenes: Annotated[int, typer.Option(min=1, help="scenes per skill (the paper's 10)")] = 10,
     store: StoreOption = DEFAULT_STORE,
@@ -639,13 +646,9 @@ def eval_vla(
     skill (simulator seed 123, inference seed 0), scored by command windows, prompt band and mean force. Rows:
     `oracle` (the FCT controller on the reference commands), `oracle_teacher` (the privileged teacher on them) and
     the variants. Writes Tables II-IV (JSON, Markdown), per-episode scores, failure breakdown, heatmaps."""
-    from schemas.vla import variant_spec
     from tasks.vla_evaluation import evaluate_vla
 
-    for name in variant or []:
-        variant_spec(name)
-    out_dir = check_writable(out, folder=True, what="the output folder")
-    url = _open_checked_store(store, s3_endpoint_url).url
+    out_dir, url = _checked_vla_inputs(variant, out, store, s3_endpoint_url)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     evaluate_vla(preset, url, release, variant, out_dir, "opt2vla " + " ".join(sys.argv[1:]), scenes=scenes)
     print((out_dir / "closed_loop.md").read_text())

@@ -44,8 +44,11 @@ def _ref(stage: str, manifest: dict, store_url: str) -> ArtifactRef:
     return ArtifactRef(stage=stage, digest=manifest["digest"], store_url=store_url, summary=manifest["summary"])
 
 
-def existing(stage: str, digest: str, store_url: str) -> ArtifactRef | None:
+def existing(stage: str, digest: str, store_url: str, announce: str | None = None) -> ArtifactRef | None:
+    """The stored artifact, if any; with ``announce``, a found one is reported as a cache hit of that name."""
     manifest = find_artifact(open_store(store_url), stage, digest)
+    if manifest is not None and announce:
+        print(f"{stage}: cache hit {digest[:12]} for {announce}")
     return None if manifest is None else _ref(stage, manifest, store_url)
 
 
@@ -61,9 +64,8 @@ def compute_release_features(release: dict, model: VlaModelConfig, store_url: st
     from opt2vla.vla.features import compute_features
 
     digest = features_digest(release, model)
-    found = existing(FEATURES_STAGE, digest, store_url)
+    found = existing(FEATURES_STAGE, digest, store_url, announce=f"{release['name']}@{release['version']}")
     if found is not None:
-        print(f"vla_features: cache hit {digest[:12]} for {release['name']}@{release['version']}")
         return found
     store = open_store(store_url)
     with tempfile.TemporaryDirectory(prefix="vla_features_") as tmp:
@@ -89,9 +91,8 @@ def train_vla(variant: str, config: VlaTrainingConfig, release: dict, features: 
     from opt2vla.vla.training import save_trained, train_variant
 
     digest = training_digest(variant, config, release, features)
-    found = existing(TRAINING_STAGE, digest, store_url)
+    found = existing(TRAINING_STAGE, digest, store_url, announce=variant)
     if found is not None:
-        print(f"vla_training {variant}: cache hit {digest[:12]}")
         return found
     store = open_store(store_url)
     with tempfile.TemporaryDirectory(prefix="vla_training_") as tmp:
