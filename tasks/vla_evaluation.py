@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import tempfile
+from collections.abc import Callable
 from dataclasses import asdict
+from functools import partial
 from pathlib import Path
 
 import torch
@@ -20,13 +22,15 @@ from opt2vla.evaluation.closed_loop_report import (
     plot_heatmaps,
     tracking_table,
 )
-from opt2vla.evaluation.protocol import score_episode
+from opt2vla.evaluation.protocol import EpisodeScore, score_episode
 from opt2vla.evaluation.scenes import INFERENCE_SEED, SCENES_PER_SKILL, SIMULATOR_SEED, scene_set
+from opt2vla.provenance import _SCENES, code_version
 from schemas.control import Variant
 from schemas.errors import ConfigError
 from schemas.presets import get_preset
 from schemas.skills import SKILLS
-from storage import fetch_artifact, open_store
+from storage import artifact_digest, fetch_artifact, open_store
+from storage.atomic import write_chunks
 from storage.releases import resolve_release
 from tasks.fct_training import existing_controller
 from tasks.to_generation import existing_library, load_library
@@ -52,12 +56,41 @@ def _planners(preset_name: str, store_url: str, release: dict, variants: list[st
     return planners, digests
 
 
+CLOSED_LOOP_PACKAGES = ("opt2vla.evaluation.closed_loop", "opt2vla.evaluation.protocol", "opt2vla.evaluation.scenes",
+                        "opt2vla.control", "opt2vla.sim", "opt2vla.vla", *_SCENES)
+CACHE_DIR = "closed_loop_cache"
+"""Per (row, skill, prompt) batch, its scored episodes, keyed by everything they depend on: a rerun resumes."""
+
+
+def _score_from(record: dict) -> EpisodeScore:
+    tuples = {k: tuple(tuple(w) for w in v) if k == "windows" else tuple(v) if isinstance(v, list) else v
+              for k, v in record.items() if k != "joint"}
+    return EpisodeScore(**tuples)
+
+
+def _cached_batch(cache: Path, key: dict, run: Callable[[], list[EpisodeScore]]) -> list[EpisodeScore]:
+    path = cache / f"{artifact_digest('closed_loop', code_version(*CLOSED_LOOP_PACKAGES), key, {})[:24]}.json"
+    if path.is_file():
+        return [_score_from(r) for r in json.loads(path.read_text())]
+    scores = run()
+    cache.mkdir(parents=True, exist_ok=True)
+    write_chunks(path, [json.dumps([asdict(s) for s in scores]).encode()])
+    return scores
+
+
+def _score_batch(skill: str, library, controller, planner, episodes: list) -> list[EpisodeScore]:
+    torch.manual_seed(INFERENCE_SEED)
+    traces = run_closed_loop(skill, library, controller, planner, episodes, seed=SIMULATOR_SEED)
+    return [score_episode(t) for t in traces]
+
+
 def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, variants: list[str] | None,
                  out_dir: Path, command: str, scenes: int = SCENES_PER_SKILL) -> dict:
     """Every row (``oracle``, ``oracle_teacher``, the variants) on every skill's scene set and prompt; writes
     ``closed_loop.json`` (Tables II/III), ``closed_loop_tracking.json`` (Table IV), ``closed_loop.md``,
     ``closed_loop_episodes.json``, ``closed_loop_failures.json``, ``closed_loop_heatmaps.png`` and
-    ``provenance.json`` into ``out_dir``."""
+    ``provenance.json`` into ``out_dir``; the scored batches are kept in ``out_dir/closed_loop_cache`` so a rerun
+    resumes where it stopped."""
     preset = get_preset(preset_name)
     store = open_store(store_url)
     release = resolve_release(store, release_spec or preset.release.name)
@@ -81,10 +114,11 @@ def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, var
                 v: (student, planners[v].predict_action_chunk) for v in variants}
             batches = [(row, band, eps) for row in rows for band, eps in scene_set(skill, library, scenes).items()]
             for row, band, episodes in track(batches, description=f"closed loop {skill}"):
-                torch.manual_seed(INFERENCE_SEED)
-                controller, planner = rows[row]
-                traces = run_closed_loop(skill, library, controller, planner, episodes, seed=SIMULATOR_SEED)
-                scores.setdefault(row, {}).setdefault(skill, {})[band] = [score_episode(t) for t in traces]
+                run = partial(_score_batch, skill, library, *rows[row], episodes)
+                key = {"row": row, "planner": digests["vla_training"].get(row), "skill": skill, "band": band,
+                       "controller": controller_ref.digest, "library": library_ref.digest,
+                       "episodes": [asdict(e) for e in episodes], "seeds": [SIMULATOR_SEED, INFERENCE_SEED]}
+                scores.setdefault(row, {}).setdefault(skill, {})[band] = _cached_batch(out_dir / CACHE_DIR, key, run)
     table, tracking = closed_loop_table(scores), tracking_table(scores)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "closed_loop.json").write_text(json.dumps(table, indent=1))

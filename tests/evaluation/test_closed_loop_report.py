@@ -65,3 +65,18 @@ def test_eval_vla_without_trained_variants_is_one_line(tmp_path) -> None:
     assert done.returncode == 2 and "no release 'g1-force-local'" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "out" / "closed_loop.json").exists()
+
+
+def test_a_scored_batch_is_kept_and_a_rerun_resumes_from_it(tmp_path) -> None:
+    from tasks.vla_evaluation import _cached_batch
+
+    scores = [_score(True, True, True), _score(False, False, False, windows=0, early=True)]
+    key = {"row": "C7", "skill": "wipe", "band": "firm"}
+    assert _cached_batch(tmp_path, key, lambda: scores) == scores
+
+    def must_not_run() -> list:
+        raise AssertionError("a cached batch ran again")
+
+    assert _cached_batch(tmp_path, key, must_not_run) == scores  # same key: read back, equal field for field
+    assert _cached_batch(tmp_path, key | {"band": "strong"}, lambda: scores[:1]) == scores[:1]
+    assert len(list(tmp_path.glob("*.json"))) == 2
