@@ -48,3 +48,17 @@ deployments:
     parameters:
       params: {preset: local, skills: [wipe, shelf_push, box_pickup], store: .factory/store, version: null}
     work_pool: {name: factory}
+
+  - name: vla_training
+    entrypoint: flows/vla_training.py:vla_training
+    description: The VLA planner variants (C0-C8) fine-tuned on a release (frozen features cached).
+    parameters:
+      params: {preset: local, release: null, variants: null, store: .factory/store}
+    work_pool: {name: factory}
+
+  - name: vla_evaluation
+    entrypoint: flows/vla_evaluation.py:vla_evaluation
+    description: Closed-loop VLA + FCT evaluation with the paper's protocol (Tables II-IV, oracles).
+    parameters:
+      params: {preset: local, release: null, variants: null, scenes: 10, out: results/vla, store: .factory/store}
+    work_pool: {name: factory}

@@ -9,6 +9,7 @@ from flows.fct_training import FctTrainingParams, fct_training
 from flows.release import ReleaseParams, release
 from flows.rollouts import RolloutParams, rollouts
 from flows.to_generation import ToGenerationParams, to_generation
+from flows.vla_evaluation import VlaEvaluationParams, vla_evaluation
 from flows.vla_training import VlaTrainingParams, vla_training
 from schemas.skills import SKILLS
 
@@ -35,6 +36,10 @@ def deployments(schedule: str | None, preset: str, store: str) -> list:
         vla_training.to_deployment(
             name="vla_training", parameters={"params": VlaTrainingParams(preset=preset, store=store).model_dump()},
             description="The VLA planner variants (C0-C8) fine-tuned on a release (frozen features cached)."),
+        vla_evaluation.to_deployment(
+            name="vla_evaluation",
+            parameters={"params": VlaEvaluationParams(preset=preset, store=store).model_dump()},
+            description="Closed-loop VLA + FCT evaluation with the paper's protocol (Tables II-IV, oracles)."),
     ]
 
 

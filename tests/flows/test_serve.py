@@ -41,7 +41,8 @@ def test_served_factory_deployment_runs_to_completion(tmp_path):
                     import json
 
                     names = {d["name"] for d in json.load(response)}
-                    return names >= {"factory", "to_generation", "rollouts", "release", "vla_training"}
+                    return names >= {"factory", "to_generation", "rollouts", "release", "vla_training",
+                                     "vla_evaluation"}
             except OSError:
                 return False
 
