@@ -136,3 +136,16 @@ def test_the_one_embodiment_fast_path_computes_what_groot_computes() -> None:
         x = torch.randn(3, 5, layer.W.shape[1])
         ids = torch.zeros(3, dtype=torch.long)
         torch.testing.assert_close(layer(x, ids), CategorySpecificLinear.forward(layer, x, ids))
+
+
+def test_full_fine_tuning_trains_on_decoded_frames(smoke_release, smoke_table, smoke_features) -> None:
+    from opt2vla.vla.features import decode_frames
+
+    frames = decode_frames(smoke_release / "lerobot", SMALL.image_size)
+    assert frames.shape == (len(smoke_table.state), 3, *SMALL.image_size) and frames.dtype == np.uint8
+    config = VlaTrainingConfig(steps=2, batch_size=4, eval_every=2, model=SMALL)
+    with pytest.raises(ValueError, match="C8 trains the encoders: it needs the decoded frames"):
+        train_variant(smoke_table, smoke_features, "C8", config)
+    trained = train_variant(smoke_table, smoke_features, "C8", config, frames)
+    assert any(k.startswith("vision_encoder.") for k in trained.policy.state_dict())  # trained: saved with it
+    assert len(trained.curves["flow_loss"]) == 2 and np.isfinite(trained.offline["force_mae_n"])
