@@ -637,6 +637,7 @@ def eval_vla(
     release: TrainedOnOption = None,
     variant: VlaVariantsOption = None,
     scenes: Annotated[int, typer.Option(min=1, help="scenes per skill (the paper's 10)")] = 10,
+    mcap: Annotated[bool, typer.Option(help="keep every episode's 200 Hz log as OUT/mcap/*.mcap (Foxglove)")] = True,
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
     out: Annotated[Path, typer.Option(help="output folder")] = Path("results/vla"),
@@ -650,7 +651,8 @@ def eval_vla(
 
     out_dir, url = _checked_vla_inputs(variant, out, store, s3_endpoint_url)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    evaluate_vla(preset, url, release, variant, out_dir, "opt2vla " + " ".join(sys.argv[1:]), scenes=scenes)
+    evaluate_vla(preset, url, release, variant, out_dir, "opt2vla " + " ".join(sys.argv[1:]), scenes=scenes,
+                 mcap=mcap)
     print((out_dir / "closed_loop.md").read_text())
     console.print(f"written to {out_dir}/: closed_loop.json, closed_loop_tracking.json, closed_loop.md, "
                   "closed_loop_episodes.json, closed_loop_failures.json, closed_loop_heatmaps.png, provenance.json")

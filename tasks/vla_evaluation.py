@@ -13,6 +13,7 @@ import torch
 from rich.progress import track
 
 from opt2vla.control.rollout import policy_actor, teacher_actor
+from opt2vla.dataset.mcap_log import write_episode_mcap
 from opt2vla.evaluation.closed_loop import run_closed_loop
 from opt2vla.evaluation.closed_loop_report import (
     Scores,
@@ -59,6 +60,8 @@ def _planners(preset_name: str, store_url: str, release: dict, variants: list[st
 CLOSED_LOOP_PACKAGES = ("opt2vla.evaluation.closed_loop", "opt2vla.evaluation.protocol", "opt2vla.evaluation.scenes",
                         "opt2vla.control", "opt2vla.sim", "opt2vla.vla", *_SCENES)
 CACHE_DIR = "closed_loop_cache"
+MCAP_DIR = "mcap"
+"""Every episode's 200 Hz log (the release's topics; ``/command`` holds the issued commands), for Foxglove."""
 """Per (row, skill, prompt) batch, its scored episodes, keyed by everything they depend on: a rerun resumes."""
 
 
@@ -78,24 +81,36 @@ def _cached_batch(cache: Path, key: dict, run: Callable[[], list[EpisodeScore]])
     return scores
 
 
-def _score_batch(skill: str, library, controller, planner, episodes: list) -> list[EpisodeScore]:
+def _score_batch(skill: str, library, controller, planner, episodes: list, mcap: Path | None,
+                 name: str) -> list[EpisodeScore]:
+    """Run and score one batch; with ``mcap``, write each episode's log there as ``NAME_<scene>.mcap``."""
     torch.manual_seed(INFERENCE_SEED)
-    traces = run_closed_loop(skill, library, controller, planner, episodes, seed=SIMULATOR_SEED)
-    return [score_episode(t) for t in traces]
+    runs = run_closed_loop(skill, library, controller, planner, episodes, seed=SIMULATOR_SEED, log=mcap is not None)
+    scores = [score_episode(r.trace) for r in runs]
+    for k, (run, episode, score) in enumerate(zip(runs, episodes, scores, strict=True)):
+        if mcap is not None:
+            write_episode_mcap(mcap / f"{name}_{k:02d}.mcap", run.log, run.jpegs,
+                               {"episode": asdict(episode) | {"skill": skill, "scene": run.trace.scene},
+                                "score": asdict(score) | {"joint": score.joint}})
+    return scores
 
 
 def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, variants: list[str] | None,
-                 out_dir: Path, command: str, scenes: int = SCENES_PER_SKILL) -> dict:
+                 out_dir: Path, command: str, scenes: int = SCENES_PER_SKILL, mcap: bool = True) -> dict:
     """Every row (``oracle``, ``oracle_teacher``, the variants) on every skill's scene set and prompt; writes
     ``closed_loop.json`` (Tables II/III), ``closed_loop_tracking.json`` (Table IV), ``closed_loop.md``,
     ``closed_loop_episodes.json``, ``closed_loop_failures.json``, ``closed_loop_heatmaps.png`` and
-    ``provenance.json`` into ``out_dir``; the scored batches are kept in ``out_dir/closed_loop_cache`` so a rerun
+    ``provenance.json`` into ``out_dir``, and (``mcap``) every episode's log into ``out_dir/mcap``; the scored
+    batches are kept in ``out_dir/closed_loop_cache`` so a rerun
     resumes where it stopped."""
     preset = get_preset(preset_name)
     store = open_store(store_url)
     release = resolve_release(store, release_spec or preset.release.name)
     variants = list(variants or preset.vla.variants)
     scores: Scores = {}
+    mcap_dir = out_dir / MCAP_DIR if mcap else None
+    if mcap_dir is not None:
+        mcap_dir.mkdir(parents=True, exist_ok=True)
     digests: dict = {"release": release["digest"], "controllers": {}, "libraries": {}}
     with tempfile.TemporaryDirectory(prefix="eval_vla_") as tmp:
         planners, digests["vla_training"] = _planners(preset_name, store_url, release, variants, Path(tmp))
@@ -114,7 +129,7 @@ def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, var
                 v: (student, planners[v].predict_action_chunk) for v in variants}
             batches = [(row, band, eps) for row in rows for band, eps in scene_set(skill, library, scenes).items()]
             for row, band, episodes in track(batches, description=f"closed loop {skill}"):
-                run = partial(_score_batch, skill, library, *rows[row], episodes)
+                run = partial(_score_batch, skill, library, *rows[row], episodes, mcap_dir, f"{row}_{skill}_{band}")
                 key = {"row": row, "planner": digests["vla_training"].get(row), "skill": skill, "band": band,
                        "controller": controller_ref.digest, "library": library_ref.digest,
                        "episodes": [asdict(e) for e in episodes], "seeds": [SIMULATOR_SEED, INFERENCE_SEED]}

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -28,9 +28,12 @@ from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.observations import group_terms
 from opt2vla.control.references import ReferenceLibrary, ReferenceSample
 from opt2vla.control.rollout import Actor, run_first_episodes
+from opt2vla.dataset.mcap_log import ControlLog
 from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.evaluation.protocol import EpisodeTrace
-from opt2vla.rollouts.recorder import SimulationViews
+from opt2vla.geometry import quat_to_matrix
+from opt2vla.robot import g1_constants as g1
+from opt2vla.rollouts.recorder import SimulationViews, jpeg_bytes, robot_body_ids
 from opt2vla.sim.batched import CONTROL_DT_S, Sensing
 from opt2vla.sim.render import CameraRenderer
 from schemas.control import ControlEnvConfig, Variant
@@ -48,6 +51,16 @@ late grip time to lift, as the paper's 20 s does."""
 Planner = Callable[[dict], torch.Tensor]
 """A batch (``observation.state`` (B, 10, 78) raw history at 200 ms spacing, the chest image (B, 3, 240, 320) uint8,
 ``task`` prompts) -> a chunk (B, 16, 14) of actions in the release's units (``Opt2VlaPolicy.predict_action_chunk``)."""
+
+
+@dataclass(frozen=True)
+class ClosedLoopRun:
+    """One episode's scored trace and, when logging, its 200 Hz log from the start (the initialization included)
+    with the issued commands as ``ee_target`` / ``force_ref`` and the planner's camera frames (5 Hz)."""
+
+    trace: EpisodeTrace
+    log: ControlLog | None = None
+    jpegs: list[tuple[float, bytes]] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -90,7 +103,8 @@ def _state_vector(s: Sensing) -> np.ndarray:
 class _ClosedLoop:
     """The actor and step hook of :func:`run_first_episodes` for one batch of episodes."""
 
-    def __init__(self, env: ForceTrackingEnv, controller: Actor, planner: Planner | None, prompts: list[str]):
+    def __init__(self, env: ForceTrackingEnv, controller: Actor, planner: Planner | None, prompts: list[str],
+                 log: bool):
         self.env, self.controller, self.planner, self.prompts = env, controller, planner, prompts
         self.ee_cols, self.force_cols = _command_columns(env.variant)
         self.step = 0
@@ -99,8 +113,12 @@ class _ClosedLoop:
         self.issued: list[np.ndarray] = []  # per control step, (N, 2)
         self.chunk: np.ndarray | None = None
         self.command = np.zeros((env.num_envs, 14))
-        self.views = SimulationViews(env.sim) if planner is not None else None
+        self.views = SimulationViews(env.sim) if planner is not None or log else None
         self.camera = CameraRenderer(env.sim.model) if planner is not None else None
+        self.log = log
+        self.bodies = robot_body_ids(env.sim.model)
+        self.rows: list[dict[str, list]] = [{} for _ in range(env.num_envs)]
+        self.jpegs: list[list[tuple[float, bytes]]] = [[] for _ in range(env.num_envs)]
 
     def close(self) -> None:
         if self.camera is not None:
@@ -116,7 +134,10 @@ class _ClosedLoop:
         frames = []
         for e in range(self.env.num_envs):
             model, data = self.views(e)
-            frames.append(torch.from_numpy(self.camera.render(data, model).copy()).permute(2, 0, 1))
+            image = self.camera.render(data, model).copy()
+            if self.log:
+                self.jpegs[e].append((self.step * CONTROL_DT_S, jpeg_bytes(image)))
+            frames.append(torch.from_numpy(image).permute(2, 0, 1))
         return torch.stack(frames)
 
     def act(self, env: ForceTrackingEnv, obs: TensorDict) -> torch.Tensor:
@@ -142,21 +163,45 @@ class _ClosedLoop:
     def after_step(self, step: int, s: Sensing, ref: ReferenceSample, alive: np.ndarray) -> None:
         if step % CONTROL_STEPS_PER_COMMAND == 0:
             self.states.append(_state_vector(s))
+        if self.log and step > 0:
+            self._log(step, s, alive)
+
+    def _log(self, step: int, s: Sensing, alive: np.ndarray) -> None:
+        """The release's log row of every live simulation, with the command executed during this step."""
+        local = self.command[:, :12].reshape(-1, 4, 3)
+        target = np.einsum("nij,nkj->nki", quat_to_matrix(s.base_quat), local) + s.base_pos[:, None, :]
+        for e in np.flatnonzero(alive):
+            model, data = self.views(int(e))
+            row = {"t_s": step * CONTROL_DT_S, "joint_pos": s.joint_pos[e], "joint_vel": s.joint_vel[e],
+                   "joint_torque": s.joint_torque[e], "ee_target": target[e], "ee_pos": s.ee_pos[e],
+                   "force_ref": self.command[e, 12:], "palm_force": s.palm_force[e],
+                   "body_pos": data.xpos[self.bodies].copy(), "body_quat": data.xquat[self.bodies].copy()}
+            for key, value in row.items():
+                self.rows[e].setdefault(key, []).append(value)
+
+    def control_log(self, e: int) -> ControlLog:
+        rows = {k: np.asarray(v) for k, v in self.rows[e].items()}
+        model = self.env.sim.model
+        return ControlLog(t_s=rows["t_s"], joint_names=g1.JOINT_NAMES, joint_pos=rows["joint_pos"],
+                          joint_vel=rows["joint_vel"], joint_torque=rows["joint_torque"],
+                          ee_target=rows["ee_target"], ee_pos=rows["ee_pos"], force_ref=rows["force_ref"],
+                          palm_force=rows["palm_force"], body_names=tuple(model.body(int(b)).name for b in self.bodies),
+                          body_pos=rows["body_pos"], body_quat=rows["body_quat"])
 
 
 def run_closed_loop(skill: str, library: ReferenceLibrary, controller: Actor, planner: Planner | None,
-                    episodes: list[ClosedLoopEpisode], seed: int) -> list[EpisodeTrace]:
+                    episodes: list[ClosedLoopEpisode], seed: int, log: bool = False) -> list[ClosedLoopRun]:
     """Run ``episodes`` as one batch (one simulation each) with ``controller`` (the FCT student's
     :func:`policy_actor`; the oracle may also use the privileged teacher) reading the issued commands in its
     ``policy`` observation, and return each one's trace from the start of VLA control. The same ``seed`` and the
     same trajectories give the same initial resets (the three prompts of a scene run in separate batches with the
-    same seed)."""
+    same seed). With ``log``, each run also holds its MCAP-ready log."""
     horizon = HorizonLibrary(library, HORIZON_AFTER_REFERENCE_S[skill])
     trajectories = np.array([e.trajectory for e in episodes])
     config = ControlEnvConfig(randomization=EVALUATION_RANDOMIZATION, max_ee_error_m=math.inf)
     env = ForceTrackingEnv(skill, horizon, Variant.FCT, len(episodes), config, seed=seed, n_workers=1,
                            trajectories=trajectories, scene_overrides=[{"appearance": e.appearance} for e in episodes])
-    loop = _ClosedLoop(env, controller, planner, [e.prompt for e in episodes])
+    loop = _ClosedLoop(env, controller, planner, [e.prompt for e in episodes], log)
     try:
         loop.after_step(0, env.sim.sense(), env.current_references(), np.ones(len(episodes), dtype=bool))
         outcomes = run_first_episodes(env, loop.act, after_step=loop.after_step)
@@ -164,15 +209,16 @@ def run_closed_loop(skill: str, library: ReferenceLibrary, controller: Actor, pl
         loop.close()
         env.close()
     issued = np.stack(loop.issued, 1)  # (N, steps, 2): row k is the command executed during control step k + 1
-    traces = []
+    runs = []
     for e, (episode, outcome) in enumerate(zip(episodes, outcomes, strict=True)):
         start = loop.start_step
         n = len(outcome.palm_force_n)
-        traces.append(EpisodeTrace(
+        trace = EpisodeTrace(
             skill=skill, prompt_band=episode.band, issued_force_n=issued[e, start:n],
             measured_force_n=np.asarray(outcome.palm_force_n)[start:].reshape(-1, 2),
             ee_pos=np.asarray(outcome.ee_pos)[start:].reshape(-1, 4, 3),
             object_pose=np.asarray(outcome.object_pose)[start:].reshape(-1, 7) if outcome.object_pose else None,
             scene=library.scenes[episode.trajectory] | {"appearance": episode.appearance},
-            terminated_early=outcome.fell))
-    return traces
+            terminated_early=outcome.fell)
+        runs.append(ClosedLoopRun(trace, loop.control_log(e) if log else None, loop.jpegs[e]))
+    return runs

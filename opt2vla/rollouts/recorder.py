@@ -78,7 +78,12 @@ class RecordedEpisode:
                 "measured_force_n": self.measured_force_n, **self.metadata}
 
 
-def _jpeg(image: np.ndarray) -> bytes:
+def robot_body_ids(model: mujoco.MjModel) -> np.ndarray:
+    """The robot's bodies (those under the G1's root), the ``/tf`` frames of an episode log."""
+    return np.flatnonzero(model.body_rootid == model.body_rootid[model.body(g1.BASE_BODY).id])
+
+
+def jpeg_bytes(image: np.ndarray) -> bytes:
     out = io.BytesIO()
     Image.fromarray(image).save(out, format="JPEG", quality=JPEG_QUALITY)
     return out.getvalue()
@@ -104,8 +109,7 @@ def record_batch(skill: str, library: ReferenceLibrary, act: Actor, specs: list[
                            ControlEnvConfig(randomization=EVALUATION_RANDOMIZATION), seed=seed, n_workers=1,
                            trajectories=trajectories, scene_overrides=[{"appearance": s.appearance} for s in specs])
     model = env.sim.model
-    robot_root = model.body_rootid[model.body(g1.BASE_BODY).id]
-    robot_bodies = np.flatnonzero(model.body_rootid == robot_root)
+    robot_bodies = robot_body_ids(model)
     box_body = model.body(OBJECT_BODY[skill]).id if skill in OBJECT_BODY else None
     logs: list[dict[str, list]] = [dict() for _ in specs]
     frames: list[dict[str, list]] = [dict() for _ in specs]
@@ -162,7 +166,7 @@ def _capture(views: SimulationViews, s: Sensing, ref, t_s: float, which: np.ndar
         if camera is None:
             continue
         image = camera.render(data, model).copy()
-        jpegs[e].append((t_s, _jpeg(image)))
+        jpegs[e].append((t_s, jpeg_bytes(image)))
         frame = {
             "image": image,
             "observation.state": np.concatenate([s.joint_pos[e], s.joint_vel[e], s.base_ang_vel_local[e],

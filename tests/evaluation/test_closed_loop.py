@@ -9,6 +9,7 @@ import torch
 
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import teacher_actor
+from opt2vla.dataset.mcap_log import read_topics, write_episode_mcap
 from opt2vla.evaluation.closed_loop import (
     COMMANDS_PER_INFERENCE,
     CONTROL_STEPS_PER_COMMAND,
@@ -37,7 +38,8 @@ EPISODE = ClosedLoopEpisode(trajectory=0, appearance=1, prompt="Wipe the table w
 
 @pytest.mark.parametrize("skill", sorted(CASES))
 def test_the_oracle_with_the_teacher_passes_each_task_gate(skill: str) -> None:
-    [trace] = run_closed_loop(skill, _library(skill), teacher_actor, None, [EPISODE], seed=123)
+    [run] = run_closed_loop(skill, _library(skill), teacher_actor, None, [EPISODE], seed=123)
+    trace = run.trace
     score = score_episode(trace)
     assert score.task and not trace.terminated_early
     assert score.windows and score.band  # the reference's 10 N is inside the firm band
@@ -61,10 +63,11 @@ class _CountingPlanner:
         return chunk
 
 
-def test_commands_switch_to_the_planner_after_the_initialization_at_5_and_50_hz() -> None:
+def test_commands_switch_to_the_planner_after_the_initialization_at_5_and_50_hz(tmp_path) -> None:
     library = _library("wipe")
     planner = _CountingPlanner()
-    [trace] = run_closed_loop("wipe", library, teacher_actor, planner, [EPISODE], seed=123)
+    [run] = run_closed_loop("wipe", library, teacher_actor, planner, [EPISODE], seed=123, log=True)
+    trace = run.trace
     steps = len(trace.issued_force_n)
     duration = library.duration_s(np.array([0]))[0]
     assert steps == int(np.ceil(duration / CONTROL_DT_S)) - round(INITIALIZATION_S / CONTROL_DT_S)
@@ -78,3 +81,13 @@ def test_commands_switch_to_the_planner_after_the_initialization_at_5_and_50_hz(
     assert batch["observation.images.chest"].dtype == torch.uint8 and batch["task"] == [EPISODE.prompt]
     history = planner.batches[0]["observation.state"][0]
     assert not torch.equal(history[-1], history[0])  # 1.8 s of states: the history is filled
+
+    start = round(INITIALIZATION_S / CONTROL_DT_S)  # the log holds the initialization too, with what was issued
+    np.testing.assert_allclose(run.log.force_ref[start:], trace.issued_force_n)
+    np.testing.assert_allclose(run.log.palm_force[start:], trace.measured_force_n)
+    assert len(run.jpegs) == len(planner.batches) and run.jpegs[0][0] == pytest.approx(INITIALIZATION_S)
+    reference_ee = library.sample(np.array([0]), np.array([0.5]))  # the initialization follows the reference
+    np.testing.assert_allclose(run.log.ee_target[99], reference_ee.ee_pos[0], atol=1e-3)
+    path = write_episode_mcap(tmp_path / "episode.mcap", run.log, run.jpegs, {"row": "test"})
+    topics = read_topics(path)
+    assert topics["/command"] == steps + start and topics["/camera/chest"] == len(run.jpegs)
