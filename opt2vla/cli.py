@@ -655,7 +655,8 @@ def eval_vla(
                  mcap=mcap)
     print((out_dir / "closed_loop.md").read_text())
     console.print(f"written to {out_dir}/: closed_loop.json, closed_loop_tracking.json, closed_loop.md, "
-                  "closed_loop_episodes.json, closed_loop_failures.json, closed_loop_heatmaps.png, provenance.json")
+                  "closed_loop_episodes.json, closed_loop_failures.json/.png, closed_loop_heatmaps.png, "
+                  "provenance.json, mcap/")
 
 
 @app.command("score")

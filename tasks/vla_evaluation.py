@@ -20,6 +20,7 @@ from opt2vla.evaluation.closed_loop_report import (
     closed_loop_table,
     failure_breakdown,
     markdown,
+    plot_failure_flow,
     plot_heatmaps,
     tracking_table,
 )
@@ -99,7 +100,7 @@ def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, var
                  out_dir: Path, command: str, scenes: int = SCENES_PER_SKILL, mcap: bool = True) -> dict:
     """Every row (``oracle``, ``oracle_teacher``, the variants) on every skill's scene set and prompt; writes
     ``closed_loop.json`` (Tables II/III), ``closed_loop_tracking.json`` (Table IV), ``closed_loop.md``,
-    ``closed_loop_episodes.json``, ``closed_loop_failures.json``, ``closed_loop_heatmaps.png`` and
+    ``closed_loop_episodes.json``, ``closed_loop_failures.json`` / ``.png``, ``closed_loop_heatmaps.png`` and
     ``provenance.json`` into ``out_dir``, and (``mcap``) every episode's log into ``out_dir/mcap``; the scored
     batches are kept in ``out_dir/closed_loop_cache`` so a rerun
     resumes where it stopped."""
@@ -145,6 +146,7 @@ def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, var
     (out_dir / "closed_loop_failures.json").write_text(json.dumps(
         {row: failure_breakdown(scores, row) for row in scores}, indent=1))
     plot_heatmaps(scores, out_dir / "closed_loop_heatmaps.png")
+    plot_failure_flow(scores, out_dir / "closed_loop_failures.png")
     (out_dir / "provenance.json").write_text(json.dumps(
         {"command": command, "preset": preset_name, "release": f"{release['name']}@{release['version']}",
          "simulator_seed": SIMULATOR_SEED, "inference_seed": INFERENCE_SEED, "scenes_per_skill": scenes,

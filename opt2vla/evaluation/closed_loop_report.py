@@ -132,3 +132,29 @@ def plot_heatmaps(scores: Scores, out: Path) -> Path:
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def plot_failure_flow(scores: Scores, out: Path) -> Path:
+    """Per row, how the episodes flow through the gates in order (task, then band, then mean force): a stacked bar
+    of where each episode stops, the Sankey of the paper's failure breakdown in one axis."""
+    rows = list(scores)
+    stops = {row: failure_breakdown(scores, row) for row in rows}
+    colors = {"task": "tab:red", "band": "tab:orange", "mean_force": "tab:olive", "joint": "tab:green"}
+    labels = {"task": "fails the task gate", "band": "task, not the band", "mean_force": "task + band, not the mean "
+              "force", "joint": "joint success"}
+    fig, ax = plt.subplots(figsize=(7, 0.45 * len(rows) + 1.5))
+    left = np.zeros(len(rows))
+    for gate in ("joint", "mean_force", "band", "task"):
+        counts = np.array([stops[row][gate] for row in rows], dtype=float)
+        ax.barh(rows, counts, left=left, color=colors[gate], label=labels[gate])
+        for i, c in enumerate(counts):
+            if c:
+                ax.text(left[i] + c / 2, i, f"{int(c)}", ha="center", va="center", fontsize=8, color="w")
+        left += counts
+    ax.invert_yaxis()
+    ax.set(xlabel="episodes", title="where each episode stops (first unmet gate)")
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -13,6 +13,7 @@ from opt2vla.evaluation.closed_loop_report import (
     closed_loop_table,
     failure_breakdown,
     markdown,
+    plot_failure_flow,
     plot_heatmaps,
     tracking_table,
 )
@@ -56,6 +57,7 @@ def test_tables_count_every_episode_and_table_iv_only_windows(tmp_path) -> None:
     text = markdown(table, tracking)
     assert "| C7 | 40.0 | 40.0 |" in text and "Table IV" in text
     assert plot_heatmaps(scores, tmp_path / "h.png").stat().st_size > 0
+    assert plot_failure_flow(scores, tmp_path / "f.png").stat().st_size > 0
     json.dumps(table)
 
 
