@@ -1,0 +1,5 @@
+"""``python -m opt2vla.cli``."""
+
+from opt2vla.cli import main
+
+main()

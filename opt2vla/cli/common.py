@@ -1,0 +1,235 @@
+"""The CLI's apps, shared options and helpers: store checks, running a flow, one-line errors."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from schemas.errors import ConfigError
+from storage.paths import check_writable
+
+app = typer.Typer(
+    help="Opt2VLA: a force-aware humanoid data factory for the Unitree G1.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+
+
+scene_app = typer.Typer(help="Build and look at the skill scenes.", no_args_is_help=True)
+
+
+stage_app = typer.Typer(help="Run one factory stage alone (cached like every stage).", no_args_is_help=True)
+
+
+artifacts_app = typer.Typer(help="Stored artifacts: list, show, verify.", no_args_is_help=True)
+
+
+robot_app = typer.Typer(help="The G1 model: MuJoCo and Pinocchio.", no_args_is_help=True)
+
+
+dataset_app = typer.Typer(help="Released datasets: list, info, pull, verify, diff.", no_args_is_help=True)
+
+
+eval_app = typer.Typer(help="Evaluate the controllers and the VLA planners with the paper's protocols.",
+                       no_args_is_help=True)
+
+
+bench_app = typer.Typer(help="Benchmarks; each prints one JSON object as its last line.", no_args_is_help=True)
+
+
+app.add_typer(scene_app, name="scene")
+
+
+app.add_typer(stage_app, name="stage")
+
+
+app.add_typer(artifacts_app, name="artifacts")
+
+
+app.add_typer(robot_app, name="robot")
+
+
+app.add_typer(dataset_app, name="dataset")
+
+
+app.add_typer(eval_app, name="eval")
+
+
+app.add_typer(bench_app, name="bench")
+
+
+console = Console(stderr=True, soft_wrap=True)
+
+
+DEBUG_ENV = "OPT2VLA_DEBUG"
+"""Set to 1 (or pass ``--debug``) to see the full traceback of an error instead of its one line."""
+
+
+@app.callback()
+def _global_options(
+    debug: Annotated[bool, typer.Option("--debug", help=f"show the full traceback of an error (or {DEBUG_ENV}=1)")]
+    = False,
+) -> None:
+    if debug:
+        os.environ[DEBUG_ENV] = "1"  # read by main(), and inherited by the flows' worker processes
+
+
+def debugging() -> bool:
+    return os.environ.get(DEBUG_ENV, "").strip().lower() in ("1", "true", "yes", "on")
+
+
+def print_result(result: dict, as_json: bool, title: str) -> None:
+    if not as_json:
+        table = Table(title=title)
+        table.add_column("metric")
+        table.add_column("value", justify="right")
+        for key, value in result.items():
+            table.add_row(key, f"{value:.6g}" if isinstance(value, float) else str(value))
+        console.print(table)
+    print(json.dumps(result))
+
+
+StoreOption = Annotated[str, typer.Option("--store", help="object store: a path, file:///abs/path or s3://bucket/prefix")]
+
+
+EndpointOption = Annotated[str | None, typer.Option("--s3-endpoint-url", help="S3 endpoint (else AWS_ENDPOINT_URL)")]
+
+
+PresetOption = Annotated[str, typer.Option("--preset", help="smoke, local, bench or paper")]
+
+
+StageArgument = Annotated[str, typer.Argument(help="stage name, e.g. to_generation")]
+
+
+DigestArgument = Annotated[str, typer.Argument(help="digest or a unique prefix of it")]
+
+
+DEFAULT_STORE = ".factory/store"
+
+
+PREFECT_HOME = Path(".factory/prefect")
+
+
+def open_checked_store(url: str, endpoint: str | None, *, write: bool = False):
+    """Open the store and check that it answers (and, with `write`, that it may be written: the stages write), so a
+    bad URL, key or permission fails in one line before any work."""
+    from storage import open_store
+    from storage.store import validate_endpoint_url
+
+    if endpoint is not None:
+        os.environ["AWS_ENDPOINT_URL_S3"] = validate_endpoint_url(endpoint)  # inherited by the worker processes
+    store = open_store(url, s3_endpoint_url=endpoint)
+    store.check(write=write)
+    return store
+
+
+def traceback_free_formatter(**kwargs):
+    """Prefect's console log formatter without tracebacks: a failed task or flow still logs its one-line message, and
+    main() ends the run with one error line (``--debug`` keeps Prefect's own formatter)."""
+    import logging
+
+    from prefect.logging.formatters import PrefectFormatter
+
+    class TracebackFree(PrefectFormatter):
+        def format(self, record: logging.LogRecord) -> str:
+            saved = record.exc_info, record.exc_text, record.stack_info
+            record.exc_info, record.exc_text, record.stack_info = None, None, None
+            try:
+                return super().format(record)
+            finally:  # the other handlers (the API's, for the UI) still get the traceback
+                record.exc_info, record.exc_text, record.stack_info = saved
+
+    return TracebackFree(**kwargs)
+
+
+def _quiet_prefect_tracebacks() -> None:
+    """Unless debugging (or the user has a logging config), give Prefect, before it is imported here and in the
+    worker processes that inherit the environment, a copy of its logging config whose console formatter is
+    `traceback_free_formatter`."""
+    import importlib.util
+
+    if debugging() or "PREFECT_LOGGING_SETTINGS_PATH" in os.environ:
+        return
+    spec = importlib.util.find_spec("prefect")  # finds the package without importing it
+    default = Path(next(iter(spec.submodule_search_locations or []))) / "logging" / "logging.yml"
+    original = "(): prefect.logging.formatters.PrefectFormatter"
+    text = default.read_text()
+    if original not in text:
+        return  # another Prefect layout: keep its logging as it is
+    PREFECT_HOME.mkdir(parents=True, exist_ok=True)
+    path = PREFECT_HOME / "logging.yml"
+    path.write_text(text.replace(original, "(): opt2vla.cli.common.traceback_free_formatter"))
+    os.environ["PREFECT_LOGGING_SETTINGS_PATH"] = str(path.absolute())
+
+
+def run_flow(call):
+    """Run a flow against a Prefect server (the user's PREFECT_API_URL, or a local one started for the run)."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    _quiet_prefect_tracebacks()
+    from flows.server import prefect_server
+
+    with prefect_server(PREFECT_HOME):
+        return call()
+
+
+SkillsOption = Annotated[list[str] | None, typer.Option("--skill", help="skill(s); default: all three")]
+
+
+def checked_stage_inputs(
+    skill: list[str] | None, preset: str, store: str, endpoint: str | None
+) -> tuple[list[str], str]:
+    """Validate the skills and the preset and open the store, before any server starts: (skills, store URL)."""
+    from opt2vla.skills import get_skill
+    from schemas.presets import get_preset
+    from schemas.skills import SKILLS
+
+    skills = list(skill or SKILLS)
+    for name in skills:
+        get_skill(name)
+    get_preset(preset)
+    return skills, open_checked_store(store, endpoint, write=True).url
+
+
+def print_refs(refs: dict) -> None:
+    for name, ref in refs.items():
+        console.print(f"{name}: {ref.digest[:12]} {ref.summary}")
+
+
+VariantsOption = Annotated[list[str] | None, typer.Option("--variant", help="MO, FC or FCT; default: all")]
+
+
+def checked_variants(variant: list[str] | None) -> list:
+    from schemas.control import Variant
+
+    allowed = [v.value for v in Variant]
+    bad = [v for v in variant or [] if v not in allowed]
+    if bad:
+        raise ConfigError(f"unknown variant {bad[0]!r} (allowed: {', '.join(allowed)})")
+    return [Variant(v) for v in (variant or allowed)]
+
+
+VlaVariantsOption = Annotated[list[str] | None, typer.Option("--variant", help=(
+    "C0-C8 (the paper's Table II; C7 is its planner); default: the preset's (local: C0 and C7, bench: all nine)"))]
+
+
+ReleaseArgument = Annotated[str, typer.Argument(help="NAME (the latest version) or NAME@VERSION")]
+
+
+TrainedOnOption = Annotated[str | None, typer.Option("--release", help=(
+    "NAME or NAME@VERSION the variants trained on; default: the preset's release, latest version"))]
+
+
+def checked_vla_inputs(variant: list[str] | None, out: Path, store: str, endpoint: str | None) -> tuple[Path, str]:
+    """Validate the variants and the output folder and open the store: (output folder, store URL)."""
+    from schemas.vla import variant_spec
+
+    for name in variant or []:
+        variant_spec(name)
+    return check_writable(out, folder=True, what="the output folder"), open_checked_store(store, endpoint).url

@@ -1,0 +1,186 @@
+"""`factory`, `stage ...` and `serve`: the factory's flows from the command line."""
+
+from __future__ import annotations
+
+import os
+from typing import Annotated
+
+import typer
+
+from opt2vla.cli.common import (
+    DEFAULT_STORE,
+    PREFECT_HOME,
+    EndpointOption,
+    PresetOption,
+    SkillsOption,
+    StoreOption,
+    VariantsOption,
+    VlaVariantsOption,
+    app,
+    checked_stage_inputs,
+    checked_variants,
+    console,
+    open_checked_store,
+    print_refs,
+    run_flow,
+    stage_app,
+)
+
+
+@app.command("factory")
+def factory(
+    preset: PresetOption = "local",
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+    vla: Annotated[bool, typer.Option(help="fine-tune the preset's VLA variants on the release (--no-vla: stop "
+                                           "at the release)")] = True,
+) -> None:
+    """Run the factory on a preset: TO -> FCT controllers -> rollouts -> a dataset release -> VLA planners, each
+    stage cached by its artifact digest (an unchanged rerun reuses everything and publishes nothing new)."""
+    from schemas.presets import get_preset
+
+    get_preset(preset)
+    url = open_checked_store(store, s3_endpoint_url, write=True).url
+
+    def call():
+        from flows.factory import FactoryParams, factory
+
+        return factory(FactoryParams(preset=preset, store=url, vla=vla))
+
+    _print_release(run_flow(call), store)
+
+
+def _print_release(record: dict, store: str) -> None:
+    spec = f"{record['name']}@{record['version']}"
+    console.print(f"release {spec} ({record['digest'][:12]}): {record['summary']}")
+    console.print(f"download: opt2vla dataset pull {spec} --store {store} --to DIR\n"
+                  f"load:     LeRobotDataset('opt2vla/{record['name']}', root='DIR/lerobot')")
+
+
+@stage_app.command("to")
+def stage_to(
+    skill: SkillsOption = None,
+    preset: PresetOption = "local",
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """Whole-body TO over the preset's force and scene grid: one reference library per skill."""
+    skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url)
+
+    def call():
+        from flows.to_generation import ToGenerationParams, to_generation
+
+        return to_generation(ToGenerationParams(preset=preset, skills=skills, store=url))
+
+    print_refs(run_flow(call))
+
+
+@stage_app.command("fct")
+def stage_fct(
+    skill: SkillsOption = None,
+    variant: VariantsOption = None,
+    preset: PresetOption = "local",
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """Train force-conditioned controllers with PPO on the skills' TO libraries (generated first if missing)."""
+    variants = checked_variants(variant)
+    skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url)
+
+    def call():
+        from flows.fct_training import FctTrainingParams, fct_training
+
+        return fct_training(FctTrainingParams(preset=preset, skills=skills, variants=variants, store=url))
+
+    print_refs(run_flow(call))
+
+
+@stage_app.command("rollouts")
+def stage_rollouts(
+    skill: SkillsOption = None,
+    preset: PresetOption = "local",
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """Record the preset's rollout shards with the FCT controllers (trained first if missing)."""
+    skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url)
+
+    def call():
+        from flows.rollouts import RolloutParams, rollouts
+
+        return rollouts(RolloutParams(preset=preset, skills=skills, store=url))
+
+    for name, refs in run_flow(call).items():
+        print_refs({f"{name}/{i}": ref for i, ref in enumerate(refs)})
+
+
+@stage_app.command("release")
+def stage_release(
+    skill: SkillsOption = None,
+    preset: PresetOption = "local",
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+    version: Annotated[str | None, typer.Option(help="version to publish; default: the next vN")] = None,
+) -> None:
+    """Publish the preset's rollouts as a versioned dataset release (rollouts recorded first if missing)."""
+    from storage.releases import check_name
+
+    if version is not None:
+        check_name("version", version)
+    skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url)
+
+    def call():
+        from flows.release import ReleaseParams, release
+
+        return release(ReleaseParams(preset=preset, skills=skills, store=url, version=version))
+
+    _print_release(run_flow(call), store)
+
+
+@stage_app.command("vla")
+def stage_vla(
+    preset: PresetOption = "local",
+    release: Annotated[str | None, typer.Option(help="NAME or NAME@VERSION; default: the preset's release, "
+                                                     "latest version")] = None,
+    variant: VlaVariantsOption = None,
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """Fine-tune the VLA planner on a published release: the frozen encoders' features once per release
+    (``vla_features``), then one policy per variant (``vla_training``: a LeRobot policy folder, curves, offline
+    metrics on held-out episodes)."""
+    from schemas.presets import get_preset
+    from schemas.vla import variant_spec
+    from storage.releases import resolve_release
+
+    for name in variant or []:
+        variant_spec(name)
+    opened = open_checked_store(store, s3_endpoint_url, write=True)
+    resolve_release(opened, release or get_preset(preset).release.name)  # a missing release fails here, serverless
+
+    def call():
+        from flows.vla_training import VlaTrainingParams, vla_training
+
+        return vla_training(VlaTrainingParams(preset=preset, release=release, variants=variant, store=opened.url))
+
+    print_refs(run_flow(call))
+
+
+@app.command("serve")
+def serve(
+    host: Annotated[str, typer.Option(help="address of the Prefect server and UI")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="port of the Prefect server and UI")] = 4200,
+    schedule: Annotated[str, typer.Option(help="cron schedule of the factory rebuild, or 'off'")] = "0 3 * * 1",
+    preset: PresetOption = "local",
+    store: StoreOption = DEFAULT_STORE,
+) -> None:
+    """Start the Prefect server (UI at http://HOST:PORT) and serve every stage as a deployment; the factory
+    deployment rebuilds on SCHEDULE (default: Mondays 03:00)."""
+    from flows.deployments import serve_all
+    from flows.server import prefect_server
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    url = open_checked_store(store, None, write=True).url
+    with prefect_server(PREFECT_HOME, port=port, host=host) as api:
+        console.print(f"Prefect UI: {api.removesuffix('/api')}   (Ctrl-C stops the server)")
+        serve_all(None if schedule == "off" else schedule, preset, url)
