@@ -14,7 +14,7 @@ from rich.progress import track
 
 from opt2vla.control.rollout import policy_actor, teacher_actor
 from opt2vla.dataset.mcap_log import write_episode_mcap
-from opt2vla.evaluation.closed_loop import run_closed_loop
+from opt2vla.evaluation.closed_loop import INITIALIZATION_S, run_closed_loop
 from opt2vla.evaluation.closed_loop_report import (
     Scores,
     closed_loop_table,
@@ -22,6 +22,7 @@ from opt2vla.evaluation.closed_loop_report import (
     markdown,
     plot_failure_flow,
     plot_heatmaps,
+    plot_tracking_diagnostics,
     tracking_table,
 )
 from opt2vla.evaluation.protocol import EpisodeScore, score_episode
@@ -61,6 +62,8 @@ def _planners(preset_name: str, store_url: str, release: dict, variants: list[st
 CLOSED_LOOP_PACKAGES = ("opt2vla.evaluation.closed_loop", "opt2vla.evaluation.protocol", "opt2vla.evaluation.scenes",
                         "opt2vla.control", "opt2vla.sim", "opt2vla.vla", *_SCENES)
 CACHE_DIR = "closed_loop_cache"
+DIAGNOSED_ROW = "C7"
+"""The row whose force tracking over time is plotted (the paper's planner), else the first variant."""
 MCAP_DIR = "mcap"
 """Every episode's 200 Hz log (the release's topics; ``/command`` holds the issued commands), for Foxglove."""
 """Per (row, skill, prompt) batch, its scored episodes, keyed by everything they depend on: a rerun resumes."""
@@ -91,7 +94,9 @@ def _score_batch(skill: str, library, controller, planner, episodes: list, mcap:
     for k, (run, episode, score) in enumerate(zip(runs, episodes, scores, strict=True)):
         if mcap is not None:
             write_episode_mcap(mcap / f"{name}_{k:02d}.mcap", run.log, run.jpegs,
-                               {"episode": asdict(episode) | {"skill": skill, "scene": run.trace.scene},
+                               {"episode": asdict(episode) | {"skill": skill, "scene": run.trace.scene,
+                                                              "target_force_n": float(library.target_force_n[
+                                                                  episode.trajectory])},
                                 "score": asdict(score) | {"joint": score.joint}})
     return scores
 
@@ -147,6 +152,11 @@ def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, var
         {row: failure_breakdown(scores, row) for row in scores}, indent=1))
     plot_heatmaps(scores, out_dir / "closed_loop_heatmaps.png")
     plot_failure_flow(scores, out_dir / "closed_loop_failures.png")
+    diagnosed = DIAGNOSED_ROW if DIAGNOSED_ROW in scores else next(iter(variants), None)
+    if mcap_dir is not None and diagnosed is not None:
+        files = {skill: {band: mcap_dir / f"{diagnosed}_{skill}_{band}_00.mcap" for band in scores[diagnosed][skill]}
+                 for skill in scores[diagnosed]}
+        plot_tracking_diagnostics(files, diagnosed, INITIALIZATION_S, out_dir / f"closed_loop_{diagnosed}_tracking.png")
     (out_dir / "provenance.json").write_text(json.dumps(
         {"command": command, "preset": preset_name, "release": f"{release['name']}@{release['version']}",
          "simulator_seed": SIMULATOR_SEED, "inference_seed": INFERENCE_SEED, "scenes_per_skill": scenes,

@@ -23,6 +23,8 @@ from opt2vla.evaluation.protocol import (  # noqa: E402
     tracking_errors,
 )
 from opt2vla.evaluation.report import SKILL_TITLES  # noqa: E402
+from opt2vla.evaluation.score import palm_force_series  # noqa: E402
+from opt2vla.skills.success import EVALUATED_HANDS  # noqa: E402
 
 Scores = dict[str, dict[str, dict[str, list[EpisodeScore]]]]
 PAPER_C7_JOINT = {"box_pickup": 0.767, "shelf_push": 0.70, "wipe": 1.0, "overall": 0.822}
@@ -156,5 +158,31 @@ def plot_failure_flow(scores: Scores, out: Path) -> Path:
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def plot_tracking_diagnostics(files: dict[str, dict[str, Path]], row: str, start_s: float, out: Path) -> Path:
+    """One episode per skill (rows) and prompt (columns) from its MCAP log: the issued vs the measured palm force of
+    the evaluated hands over time, the start of VLA control marked."""
+    skills = list(files)
+    bands = list(next(iter(files.values())))
+    fig, axes = plt.subplots(len(skills), len(bands), figsize=(3.6 * len(bands), 2.4 * len(skills)), squeeze=False)
+    for i, skill in enumerate(skills):
+        for j, band in enumerate(bands):
+            ax = axes[i][j]
+            t_s, measured, issued, _ = palm_force_series(files[skill][band])
+            for hand in EVALUATED_HANDS[skill]:
+                side = "left" if hand == 0 else "right"
+                ax.plot(t_s, issued[:, hand], lw=1.0, ls="--", label=f"issued ({side})")
+                ax.plot(t_s, measured[:, hand], lw=0.8, label=f"measured ({side})")
+            ax.axvline(start_s, color="k", lw=0.6, alpha=0.5)
+            ax.set_title(f"{SKILL_TITLES[skill]}, {band}", fontsize=9)
+            ax.set(xlabel="t (s)" if i == len(skills) - 1 else None, ylabel="palm force (N)" if j == 0 else None)
+            if i == 0 and j == 0:
+                ax.legend(fontsize=6)
+    fig.suptitle(f"{row}: issued vs measured force (scene 0; VLA control from the vertical line)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
     plt.close(fig)
     return out

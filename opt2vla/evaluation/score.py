@@ -49,8 +49,9 @@ class PalmForceLog:
     reference_n: np.ndarray  # (T, 2)
 
 
-def read_palm_force(path: Path) -> PalmForceLog:
-    """The palm-force topic and the skill and target force of an episode MCAP; ScoreInputError for anything else."""
+def palm_force_series(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """An episode MCAP's ``/palm_force`` as (t_s (T,), measured (T, 2), reference (T, 2)) and its episode metadata;
+    ScoreInputError for a file that lacks either."""
     path = Path(path)
     try:
         with open(path, "rb") as stream:
@@ -65,16 +66,23 @@ def read_palm_force(path: Path) -> PalmForceLog:
         raise ScoreInputError(f"{path}: not a readable MCAP file ({exc})") from None
     except KeyError:
         raise ScoreInputError(f"{path}: no episode metadata records (an opt2vla episode log has them)") from None
+    forces = np.array([[[m[p]["measured"], m[p]["reference"]] for p in PALMS] for _, m in messages],
+                      dtype=float).reshape(-1, len(PALMS), 2)
+    t_s = (np.array([t for t, _ in messages], dtype=np.int64) - LOG_EPOCH_NS) / 1e9
+    return t_s, forces[..., 0], forces[..., 1], metadata
+
+
+def read_palm_force(path: Path) -> PalmForceLog:
+    """The palm-force topic and the skill and target force of an episode MCAP; ScoreInputError for anything else."""
+    path = Path(path)
+    t_s, measured, reference, metadata = palm_force_series(path)
     for key in ("skill", "target_force_n"):
         if key not in metadata:
             raise ScoreInputError(f"{path}: the episode metadata has no {key!r}")
     if metadata["skill"] not in EVALUATED_HANDS:
         raise ScoreInputError(f"{path}: unknown skill {metadata['skill']!r} (allowed: {', '.join(EVALUATED_HANDS)})")
-    forces = np.array([[[m[p]["measured"], m[p]["reference"]] for p in PALMS] for _, m in messages],
-                      dtype=float).reshape(-1, len(PALMS), 2)
     return PalmForceLog(path=path, skill=metadata["skill"], target_force_n=float(metadata["target_force_n"]),
-                        t_s=(np.array([t for t, _ in messages], dtype=np.int64) - LOG_EPOCH_NS) / 1e9,
-                        measured_n=forces[..., 0], reference_n=forces[..., 1])
+                        t_s=t_s, measured_n=measured, reference_n=reference)
 
 
 def _contact_reference(reference_n: np.ndarray) -> ReferenceSample:

@@ -17,7 +17,9 @@ from opt2vla.evaluation.closed_loop import (
     ClosedLoopEpisode,
     run_closed_loop,
 )
+from opt2vla.evaluation.closed_loop_report import plot_tracking_diagnostics
 from opt2vla.evaluation.protocol import score_episode
+from opt2vla.evaluation.score import palm_force_series
 from opt2vla.sim.batched import CONTROL_DT_S
 from opt2vla.trajopt.library import Case, solve_group, tables
 from opt2vla.vla.policy import Opt2VlaConfig, Opt2VlaPolicy
@@ -91,3 +93,6 @@ def test_commands_switch_to_the_planner_after_the_initialization_at_5_and_50_hz(
     path = write_episode_mcap(tmp_path / "episode.mcap", run.log, run.jpegs, {"row": "test"})
     topics = read_topics(path)
     assert topics["/command"] == steps + start and topics["/camera/chest"] == len(run.jpegs)
+    t_s, measured, issued, _ = palm_force_series(path)
+    np.testing.assert_allclose(issued[start:], trace.issued_force_n, atol=1e-6)  # what the diagnostics plot reads
+    assert plot_tracking_diagnostics({"wipe": {"firm": path}}, "test", INITIALIZATION_S, tmp_path / "d.png").is_file()
