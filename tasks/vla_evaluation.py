@@ -22,6 +22,7 @@ from opt2vla.evaluation.closed_loop_report import (
     markdown,
     plot_failure_flow,
     plot_heatmaps,
+    plot_palm_errors,
     plot_tracking_diagnostics,
     tracking_table,
 )
@@ -157,6 +158,7 @@ def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, var
         files = {skill: {band: mcap_dir / f"{diagnosed}_{skill}_{band}_00.mcap" for band in scores[diagnosed][skill]}
                  for skill in scores[diagnosed]}
         plot_tracking_diagnostics(files, diagnosed, INITIALIZATION_S, out_dir / f"closed_loop_{diagnosed}_tracking.png")
+        plot_palm_errors(files, diagnosed, INITIALIZATION_S, out_dir / f"closed_loop_{diagnosed}_palm_error.png")
     (out_dir / "provenance.json").write_text(json.dumps(
         {"command": command, "preset": preset_name, "release": f"{release['name']}@{release['version']}",
          "simulator_seed": SIMULATOR_SEED, "inference_seed": INFERENCE_SEED, "scenes_per_skill": scenes,

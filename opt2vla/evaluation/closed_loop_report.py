@@ -23,7 +23,7 @@ from opt2vla.evaluation.protocol import (  # noqa: E402
     tracking_errors,
 )
 from opt2vla.evaluation.report import SKILL_TITLES  # noqa: E402
-from opt2vla.evaluation.score import palm_force_series  # noqa: E402
+from opt2vla.evaluation.score import palm_error_series, palm_force_series  # noqa: E402
 from opt2vla.skills.success import EVALUATED_HANDS  # noqa: E402
 
 Scores = dict[str, dict[str, dict[str, list[EpisodeScore]]]]
@@ -182,6 +182,32 @@ def plot_tracking_diagnostics(files: dict[str, dict[str, Path]], row: str, start
             if i == 0 and j == 0:
                 ax.legend(fontsize=6)
     fig.suptitle(f"{row}: issued vs measured force (scene 0; VLA control from the vertical line)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
+def plot_palm_errors(files: dict[str, dict[str, Path]], row: str, start_s: float, out: Path) -> Path:
+    """The same episodes as :func:`plot_tracking_diagnostics`: the evaluated palms' tracking error (measured minus
+    issued target) per axis of the base-relative reset-heading frame."""
+    skills = list(files)
+    bands = list(next(iter(files.values())))
+    fig, axes = plt.subplots(len(skills), len(bands), figsize=(3.6 * len(bands), 2.4 * len(skills)), squeeze=False)
+    for i, skill in enumerate(skills):
+        for j, band in enumerate(bands):
+            ax = axes[i][j]
+            t_s, error = palm_error_series(files[skill][band])
+            for hand in EVALUATED_HANDS[skill]:
+                for axis, name in enumerate("xyz"):
+                    ax.plot(t_s, 100 * error[:, hand, axis], lw=0.8, ls="-" if hand == 1 else "--",
+                            label=f"{'right' if hand == 1 else 'left'} {name}")
+            ax.axvline(start_s, color="k", lw=0.6, alpha=0.5)
+            ax.set_title(f"{SKILL_TITLES[skill]}, {band}", fontsize=9)
+            ax.set(xlabel="t (s)" if i == len(skills) - 1 else None, ylabel="palm error (cm)" if j == 0 else None)
+            if j == 0:
+                ax.legend(fontsize=6, ncol=2)
+    fig.suptitle(f"{row}: palm tracking error in the reset-heading frame (x forward, y left, z up)", fontsize=10)
     fig.tight_layout()
     fig.savefig(out, dpi=100)
     plt.close(fig)

@@ -72,6 +72,27 @@ def palm_force_series(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, d
     return t_s, forces[..., 0], forces[..., 1], metadata
 
 
+def palm_error_series(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """An episode MCAP's palm tracking error from ``/tf`` (measured minus target palm frame) in the base-relative
+    reset-heading frame (x forward, y left, z up of the pelvis's heading at the first sample): (t_s (T,),
+    error (T, 2, 3) m, PALMS order)."""
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+
+    times, errors, yaw = [], [], None
+    with open(path, "rb") as stream:
+        for _, _, message in make_reader(stream).iter_messages(topics=["/tf"]):
+            frames = {f.child_frame_id: f for f in FrameTransforms.FromString(message.data).transforms}
+            if yaw is None:
+                q = frames[g1.BASE_BODY].rotation
+                yaw = np.arctan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y ** 2 + q.z ** 2))
+            xyz = {name: np.array([f.translation.x, f.translation.y, f.translation.z]) for name, f in frames.items()}
+            errors.append([xyz[f"measured_{p}"] - xyz[f"target_{p}"] for p in PALMS])
+            times.append(message.log_time)
+    c, s_ = np.cos(yaw), np.sin(yaw)
+    heading = np.array([[c, s_, 0.0], [-s_, c, 0.0], [0.0, 0.0, 1.0]])  # world -> reset heading
+    return (np.array(times, dtype=np.int64) - LOG_EPOCH_NS) / 1e9, np.asarray(errors) @ heading.T
+
+
 def read_palm_force(path: Path) -> PalmForceLog:
     """The palm-force topic and the skill and target force of an episode MCAP; ScoreInputError for anything else."""
     path = Path(path)

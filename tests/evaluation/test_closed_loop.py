@@ -17,9 +17,9 @@ from opt2vla.evaluation.closed_loop import (
     ClosedLoopEpisode,
     run_closed_loop,
 )
-from opt2vla.evaluation.closed_loop_report import plot_tracking_diagnostics
+from opt2vla.evaluation.closed_loop_report import plot_palm_errors, plot_tracking_diagnostics
 from opt2vla.evaluation.protocol import score_episode
-from opt2vla.evaluation.score import palm_force_series
+from opt2vla.evaluation.score import palm_error_series, palm_force_series
 from opt2vla.sim.batched import CONTROL_DT_S
 from opt2vla.trajopt.library import Case, solve_group, tables
 from opt2vla.vla.policy import Opt2VlaConfig, Opt2VlaPolicy
@@ -96,3 +96,7 @@ def test_commands_switch_to_the_planner_after_the_initialization_at_5_and_50_hz(
     t_s, measured, issued, _ = palm_force_series(path)
     np.testing.assert_allclose(issued[start:], trace.issued_force_n, atol=1e-6)  # what the diagnostics plot reads
     assert plot_tracking_diagnostics({"wipe": {"firm": path}}, "test", INITIALIZATION_S, tmp_path / "d.png").is_file()
+    t_s, palm_error = palm_error_series(path)  # rotated into the reset heading: the norms are the log's
+    np.testing.assert_allclose(np.linalg.norm(palm_error, axis=-1),
+                               np.linalg.norm(run.log.ee_pos[:, :2] - run.log.ee_target[:, :2], axis=-1), atol=1e-6)
+    assert plot_palm_errors({"wipe": {"firm": path}}, "test", INITIALIZATION_S, tmp_path / "e.png").is_file()
