@@ -74,6 +74,27 @@ def _validation_loss(policy: Opt2VlaPolicy, batch_of: Batches, rows: np.ndarray,
     return float(np.mean(losses))
 
 
+def _first_step_errors(predicted: np.ndarray, true: np.ndarray, hands: list[int]) -> tuple[float, float]:
+    """(mean end-effector target error in cm, force-reference MAE in N over ``hands``) of first chunk steps."""
+    ee = np.linalg.norm((predicted[:, EE_DIMS] - true[:, EE_DIMS]).reshape(len(true), 4, 3), axis=-1)
+    forces = np.abs(predicted[:, FORCE_DIMS][:, hands] - true[:, FORCE_DIMS][:, hands])
+    return 100.0 * float(ee.mean()), float(forces.mean())
+
+
+@torch.no_grad()
+def _validation_errors(policy: Opt2VlaPolicy, table: ReleaseTable, batch_of: Batches, rows: np.ndarray,
+                       seed: int) -> tuple[float, float]:
+    """First-step errors on fixed validation rows (fixed noise, RNG restored; both hands' forces), for the curves."""
+    state = torch.random.get_rng_state()
+    torch.manual_seed(seed)
+    policy.eval()
+    predicted = np.concatenate([policy.predict_action_chunk(batch_of(rows[i:i + VALIDATION_BATCH]))[:, 0].numpy()
+                                for i in range(0, len(rows), VALIDATION_BATCH)])
+    policy.train()
+    torch.random.set_rng_state(state)
+    return _first_step_errors(predicted, table.action[rows], [0, 1])
+
+
 @torch.no_grad()
 def offline_metrics(policy: Opt2VlaPolicy, table: ReleaseTable, batch_of: Batches, episodes: np.ndarray,
                     seed: int) -> dict[str, float]:
@@ -88,10 +109,10 @@ def offline_metrics(policy: Opt2VlaPolicy, table: ReleaseTable, batch_of: Batche
         true = table.action[rows]
         record = by_index[int(episode)]
         hands = EVALUATED_HANDS[record["skill"]]
-        ee = np.linalg.norm((predicted[:, EE_DIMS] - true[:, EE_DIMS]).reshape(len(rows), 4, 3), axis=-1)
-        ee_errors.append(100.0 * ee.mean())
+        ee_error, force_error = _first_step_errors(predicted, true, hands)
+        ee_errors.append(ee_error)
+        force_errors.append(force_error)
         forces, true_forces = predicted[:, FORCE_DIMS][:, hands], true[:, FORCE_DIMS][:, hands]
-        force_errors.append(float(np.abs(forces - true_forces).mean()))
         active = true_forces.max(axis=1) > CONTACT_THRESHOLD_N
         means = forces[active].mean(axis=0) if active.any() else np.zeros(len(hands))
         agree.append(all(in_prompt_band(float(m), record["band"]) for m in means))
@@ -119,7 +140,8 @@ def train_variant(table: ReleaseTable, features: ReleaseFeatures, variant: str, 
     policy.train()
     optimizer = policy.config.get_optimizer_preset().build(policy.get_optim_params())
     curves: dict[str, list[float]] = {"step": [], "flow_loss": [], "aux_loss": [], "validation_step": [],
-                                      "validation_flow_loss": []}
+                                      "validation_flow_loss": [], "validation_ee_error_cm": [],
+                                      "validation_force_mae_n": []}
     for step in track(range(1, config.steps + 1), description=f"VLA {variant}"):
         rows = train_rows[rng.integers(0, len(train_rows), config.batch_size)]
         loss, info = policy(batch_of(rows))
@@ -134,13 +156,18 @@ def train_variant(table: ReleaseTable, features: ReleaseFeatures, variant: str, 
         if len(val_subset) and (step % config.eval_every == 0 or step == config.steps):
             curves["validation_step"].append(step)
             curves["validation_flow_loss"].append(_validation_loss(policy, batch_of, val_subset, config.seed))
+            ee_error, force_error = _validation_errors(policy, table, batch_of, val_subset[:VALIDATION_BATCH],
+                                                       config.seed)
+            curves["validation_ee_error_cm"].append(ee_error)
+            curves["validation_force_mae_n"].append(force_error)
     offline = offline_metrics(policy, table, batch_of, val_episodes, config.seed) if len(val_episodes) else {}
     return TrainedVariant(policy, curves, offline, val_episodes.tolist())
 
 
 def plot_curves(curves: dict[str, list[float]], title: str, out: Path) -> Path:
-    """Training flow loss (and the aux loss) per step, with the validation flow loss."""
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    """Training flow loss (and the aux loss) per step with the validation flow loss; the validation end-effector
+    and force errors of the first chunk step."""
+    fig, (ax, errors) = plt.subplots(1, 2, figsize=(11, 3.5))
     ax.plot(curves["step"], curves["flow_loss"], lw=0.8, label="flow loss (train)")
     if curves["aux_loss"]:
         ax.plot(curves["step"], curves["aux_loss"], lw=0.8, label="future-torque loss (train)")
@@ -148,6 +175,11 @@ def plot_curves(curves: dict[str, list[float]], title: str, out: Path) -> Path:
         ax.plot(curves["validation_step"], curves["validation_flow_loss"], marker="o", label="flow loss (validation)")
     ax.set(xlabel="training step", ylabel="loss", title=title, yscale="log")
     ax.legend()
+    if curves["validation_ee_error_cm"]:
+        errors.plot(curves["validation_step"], curves["validation_ee_error_cm"], marker="o", label="EE target (cm)")
+        errors.plot(curves["validation_step"], curves["validation_force_mae_n"], marker="s", label="force ref. (N)")
+        errors.legend()
+    errors.set(xlabel="training step", title="validation error, first chunk step")
     fig.tight_layout()
     fig.savefig(out, dpi=100)
     plt.close(fig)

@@ -87,6 +87,8 @@ def test_training_steps_lower_the_loss(smoke_table, smoke_features) -> None:
     flow, aux = (np.array(trained.curves[k]) for k in ("flow_loss", "aux_loss"))
     assert flow[-10:].mean() < 0.7 * flow[:10].mean() and aux[-10:].mean() < 0.7 * aux[:10].mean()
     assert len(trained.curves["validation_flow_loss"]) == 3  # steps 20, 40, 60 on the held-out episode
+    for key in ("validation_ee_error_cm", "validation_force_mae_n"):
+        assert len(trained.curves[key]) == 3 and np.all(np.isfinite(trained.curves[key]))
     assert set(trained.offline) >= {"ee_error_cm", "force_mae_n", "band_agreement"}
 
 
