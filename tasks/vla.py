@@ -113,26 +113,37 @@ def train_vla(variant: str, config: VlaTrainingConfig, release: dict, features: 
     return ArtifactRef(stage=TRAINING_STAGE, digest=digest, store_url=store_url, summary=writer.manifest["summary"])
 
 
+def trained_variant(preset_name: str, store_url: str, release: dict, variant: str) -> tuple[ArtifactRef, ArtifactRef]:
+    """The stored features and trained ``variant`` of the preset on ``release``; a ConfigError naming the command
+    that trains it when either is missing."""
+    from schemas.errors import ConfigError
+    from schemas.presets import get_preset
+
+    config = get_preset(preset_name).vla
+    features = existing(FEATURES_STAGE, features_digest(release, config.model), store_url)
+    ref = None if features is None else existing(
+        TRAINING_STAGE, training_digest(variant, config, release, features), store_url)
+    if ref is None:
+        spec = f"{release['name']}@{release['version']}"
+        raise ConfigError(f"no trained VLA {variant} on {spec} for preset {preset_name!r} in {store_url}: run "
+                          f"`opt2vla stage vla --preset {preset_name} --release {spec} --variant {variant}` first")
+    return features, ref
+
+
 def offline_results(preset_name: str, store_url: str, release_spec: str | None, variants: list[str] | None,
                     out_dir: Path, command: str) -> dict:
     """Collect the trained variants' offline metrics into ``vla_offline.json`` / ``.md`` / ``.png`` and
     ``vla_provenance.json`` in ``out_dir``. Every variant must be trained already."""
     from opt2vla.vla.report import offline_markdown, plot_offline
-    from schemas.errors import ConfigError
     from schemas.presets import get_preset
     from storage.releases import resolve_release
 
     preset = get_preset(preset_name)
     release = resolve_release(open_store(store_url), release_spec or preset.release.name)
     spec = f"{release['name']}@{release['version']}"
-    features = existing(FEATURES_STAGE, features_digest(release, preset.vla.model), store_url)
     table, digests = {}, {}
     for variant in variants or list(preset.vla.variants):
-        ref = None if features is None else existing(
-            TRAINING_STAGE, training_digest(variant, preset.vla, release, features), store_url)
-        if ref is None:
-            raise ConfigError(f"no trained VLA {variant} on {spec} for preset {preset_name!r} in {store_url}: run "
-                              f"`opt2vla stage vla --preset {preset_name} --release {spec} --variant {variant}` first")
+        features, ref = trained_variant(preset_name, store_url, release, variant)
         keys = ("ee_error_cm", "force_mae_n", "band_agreement", "validation_episodes")
         table[variant] = {k: ref.summary[k] for k in keys} | {"train_steps": ref.summary["steps"]}
         digests[variant] = ref.digest

@@ -38,22 +38,16 @@ from storage.atomic import write_chunks
 from storage.releases import resolve_release
 from tasks.fct_training import existing_controller
 from tasks.to_generation import existing_library, load_library
-from tasks.vla import FEATURES_STAGE, TRAINING_STAGE, existing, features_digest, training_digest
+from tasks.vla import TRAINING_STAGE, trained_variant
 
 
 def _planners(preset_name: str, store_url: str, release: dict, variants: list[str], tmp: Path) -> tuple[dict, dict]:
     """The trained policies of ``variants`` (loaded with LeRobot's ``from_pretrained``) and their digests."""
     from opt2vla.vla.policy import Opt2VlaPolicy
 
-    preset = get_preset(preset_name)
-    features = existing(FEATURES_STAGE, features_digest(release, preset.vla.model), store_url)
     planners, digests = {}, {}
     for variant in variants:
-        ref = None if features is None else existing(
-            TRAINING_STAGE, training_digest(variant, preset.vla, release, features), store_url)
-        if ref is None:
-            raise ConfigError(f"no trained VLA {variant} on {release['name']}@{release['version']} for preset "
-                              f"{preset_name!r}: run `opt2vla stage vla --preset {preset_name} --variant {variant}`")
+        _, ref = trained_variant(preset_name, store_url, release, variant)
         folder = fetch_artifact(open_store(store_url), TRAINING_STAGE, ref.digest, tmp / variant)
         planners[variant] = Opt2VlaPolicy.from_pretrained(folder / "policy")
         digests[variant] = ref.digest

@@ -32,10 +32,17 @@ from opt2vla.dataset.mcap_log import ControlLog
 from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.evaluation.protocol import EpisodeTrace
 from opt2vla.geometry import quat_to_matrix
-from opt2vla.robot import g1_constants as g1
-from opt2vla.rollouts.recorder import SimulationViews, jpeg_bytes, robot_body_ids
+from opt2vla.rollouts.recorder import (
+    SimulationViews,
+    control_log,
+    jpeg_bytes,
+    log_row,
+    robot_body_ids,
+    state_vector,
+)
 from opt2vla.sim.batched import CONTROL_DT_S, Sensing
 from opt2vla.sim.render import CameraRenderer
+from opt2vla.vla.samples import STATE_KEY
 from schemas.control import ControlEnvConfig, Variant
 from schemas.dataset import CAMERA_KEY, DATASET_FPS
 from schemas.vla import CHUNK, HISTORY_SPACING_FRAMES
@@ -95,11 +102,6 @@ def _command_columns(variant: Variant) -> tuple[slice, slice]:
     return offsets["ref_ee_pos"], offsets["ref_contact_force"]
 
 
-def _state_vector(s: Sensing) -> np.ndarray:
-    """The release's ``observation.state`` (78) of every simulation, as the recorder writes it."""
-    return np.concatenate([s.joint_pos, s.joint_vel, s.base_ang_vel_local, s.projected_gravity, s.arm_torque], 1)
-
-
 class _ClosedLoop:
     """The actor and step hook of :func:`run_first_episodes` for one batch of episodes."""
 
@@ -148,7 +150,7 @@ class _ClosedLoop:
         elif vla_step % CONTROL_STEPS_PER_COMMAND == 0:
             k = vla_step // CONTROL_STEPS_PER_COMMAND
             if k % COMMANDS_PER_INFERENCE == 0:
-                batch = {"observation.state": self._history(), CAMERA_KEY: self._images(), "task": self.prompts}
+                batch = {STATE_KEY: self._history(), CAMERA_KEY: self._images(), "task": self.prompts}
                 self.chunk = np.asarray(self.planner(batch), dtype=float)
             self.command = self.chunk[:, min(k % COMMANDS_PER_INFERENCE, CHUNK - 1)]
         if self.planner is not None and vla_step >= 0:
@@ -162,7 +164,7 @@ class _ClosedLoop:
 
     def after_step(self, step: int, s: Sensing, ref: ReferenceSample, alive: np.ndarray) -> None:
         if step % CONTROL_STEPS_PER_COMMAND == 0:
-            self.states.append(_state_vector(s))
+            self.states.append(state_vector(s))
         if self.log and step > 0:
             self._log(step, s, alive)
 
@@ -171,22 +173,10 @@ class _ClosedLoop:
         local = self.command[:, :12].reshape(-1, 4, 3)
         target = np.einsum("nij,nkj->nki", quat_to_matrix(s.base_quat), local) + s.base_pos[:, None, :]
         for e in np.flatnonzero(alive):
-            model, data = self.views(int(e))
-            row = {"t_s": step * CONTROL_DT_S, "joint_pos": s.joint_pos[e], "joint_vel": s.joint_vel[e],
-                   "joint_torque": s.joint_torque[e], "ee_target": target[e], "ee_pos": s.ee_pos[e],
-                   "force_ref": self.command[e, 12:], "palm_force": s.palm_force[e],
-                   "body_pos": data.xpos[self.bodies].copy(), "body_quat": data.xquat[self.bodies].copy()}
+            _, data = self.views(int(e))
+            row = log_row(s, int(e), data, self.bodies, step * CONTROL_DT_S, target[e], self.command[e, 12:])
             for key, value in row.items():
                 self.rows[e].setdefault(key, []).append(value)
-
-    def control_log(self, e: int) -> ControlLog:
-        rows = {k: np.asarray(v) for k, v in self.rows[e].items()}
-        model = self.env.sim.model
-        return ControlLog(t_s=rows["t_s"], joint_names=g1.JOINT_NAMES, joint_pos=rows["joint_pos"],
-                          joint_vel=rows["joint_vel"], joint_torque=rows["joint_torque"],
-                          ee_target=rows["ee_target"], ee_pos=rows["ee_pos"], force_ref=rows["force_ref"],
-                          palm_force=rows["palm_force"], body_names=tuple(model.body(int(b)).name for b in self.bodies),
-                          body_pos=rows["body_pos"], body_quat=rows["body_quat"])
 
 
 def run_closed_loop(skill: str, library: ReferenceLibrary, controller: Actor, planner: Planner | None,
@@ -220,5 +210,6 @@ def run_closed_loop(skill: str, library: ReferenceLibrary, controller: Actor, pl
             object_pose=np.asarray(outcome.object_pose)[start:].reshape(-1, 7) if outcome.object_pose else None,
             scene=library.scenes[episode.trajectory] | {"appearance": episode.appearance},
             terminated_early=outcome.fell)
-        runs.append(ClosedLoopRun(trace, loop.control_log(e) if log else None, loop.jpegs[e]))
+        runs.append(ClosedLoopRun(trace, control_log(loop.rows[e], env.sim.model, loop.bodies) if log else None,
+                                  loop.jpegs[e]))
     return runs

@@ -8,6 +8,7 @@ are over every episode (early-terminated and windowless ones included); ``band``
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 
 import matplotlib
@@ -162,53 +163,54 @@ def plot_failure_flow(scores: Scores, out: Path) -> Path:
     return out
 
 
-def plot_tracking_diagnostics(files: dict[str, dict[str, Path]], row: str, start_s: float, out: Path) -> Path:
-    """One episode per skill (rows) and prompt (columns) from its MCAP log: the issued vs the measured palm force of
-    the evaluated hands over time, the start of VLA control marked."""
+def _episode_grid(files: dict[str, dict[str, Path]], start_s: float, ylabel: str, title: str, out: Path,
+                  draw: Callable[[plt.Axes, str, Path], None]) -> Path:
+    """One panel per skill (rows) and prompt (columns), each drawn from that episode's MCAP log by ``draw``, with
+    the start of VLA control marked."""
     skills = list(files)
     bands = list(next(iter(files.values())))
     fig, axes = plt.subplots(len(skills), len(bands), figsize=(3.6 * len(bands), 2.4 * len(skills)), squeeze=False)
     for i, skill in enumerate(skills):
         for j, band in enumerate(bands):
             ax = axes[i][j]
-            t_s, measured, issued, _ = palm_force_series(files[skill][band])
-            for hand in EVALUATED_HANDS[skill]:
-                side = "left" if hand == 0 else "right"
-                ax.plot(t_s, issued[:, hand], lw=1.0, ls="--", label=f"issued ({side})")
-                ax.plot(t_s, measured[:, hand], lw=0.8, label=f"measured ({side})")
+            draw(ax, skill, files[skill][band])
             ax.axvline(start_s, color="k", lw=0.6, alpha=0.5)
             ax.set_title(f"{SKILL_TITLES[skill]}, {band}", fontsize=9)
-            ax.set(xlabel="t (s)" if i == len(skills) - 1 else None, ylabel="palm force (N)" if j == 0 else None)
-            if i == 0 and j == 0:
-                ax.legend(fontsize=6)
-    fig.suptitle(f"{row}: issued vs measured force (scene 0; VLA control from the vertical line)", fontsize=10)
+            ax.set(xlabel="t (s)" if i == len(skills) - 1 else None, ylabel=ylabel if j == 0 else None)
+            if j == 0:
+                ax.legend(fontsize=6, ncol=2)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(out, dpi=100)
     plt.close(fig)
     return out
+
+
+def _side(hand: int) -> str:
+    return "left" if hand == 0 else "right"
+
+
+def plot_tracking_diagnostics(files: dict[str, dict[str, Path]], row: str, start_s: float, out: Path) -> Path:
+    """One episode per skill and prompt: the issued vs the measured palm force of the evaluated hands over time."""
+    def draw(ax: plt.Axes, skill: str, path: Path) -> None:
+        t_s, measured, issued, _ = palm_force_series(path)
+        for hand in EVALUATED_HANDS[skill]:
+            ax.plot(t_s, issued[:, hand], lw=1.0, ls="--", label=f"issued ({_side(hand)})")
+            ax.plot(t_s, measured[:, hand], lw=0.8, label=f"measured ({_side(hand)})")
+
+    return _episode_grid(files, start_s, "palm force (N)",
+                         f"{row}: issued vs measured force (scene 0; VLA control from the vertical line)", out, draw)
 
 
 def plot_palm_errors(files: dict[str, dict[str, Path]], row: str, start_s: float, out: Path) -> Path:
     """The same episodes as :func:`plot_tracking_diagnostics`: the evaluated palms' tracking error (measured minus
     issued target) per axis of the base-relative reset-heading frame."""
-    skills = list(files)
-    bands = list(next(iter(files.values())))
-    fig, axes = plt.subplots(len(skills), len(bands), figsize=(3.6 * len(bands), 2.4 * len(skills)), squeeze=False)
-    for i, skill in enumerate(skills):
-        for j, band in enumerate(bands):
-            ax = axes[i][j]
-            t_s, error = palm_error_series(files[skill][band])
-            for hand in EVALUATED_HANDS[skill]:
-                for axis, name in enumerate("xyz"):
-                    ax.plot(t_s, 100 * error[:, hand, axis], lw=0.8, ls="-" if hand == 1 else "--",
-                            label=f"{'right' if hand == 1 else 'left'} {name}")
-            ax.axvline(start_s, color="k", lw=0.6, alpha=0.5)
-            ax.set_title(f"{SKILL_TITLES[skill]}, {band}", fontsize=9)
-            ax.set(xlabel="t (s)" if i == len(skills) - 1 else None, ylabel="palm error (cm)" if j == 0 else None)
-            if j == 0:
-                ax.legend(fontsize=6, ncol=2)
-    fig.suptitle(f"{row}: palm tracking error in the reset-heading frame (x forward, y left, z up)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
-    return out
+    def draw(ax: plt.Axes, skill: str, path: Path) -> None:
+        t_s, error = palm_error_series(path)
+        for hand in EVALUATED_HANDS[skill]:
+            for axis, name in enumerate("xyz"):
+                ax.plot(t_s, 100 * error[:, hand, axis], lw=0.8, ls="-" if hand == 1 else "--",
+                        label=f"{_side(hand)} {name}")
+
+    return _episode_grid(files, start_s, "palm error (cm)",
+                         f"{row}: palm tracking error in the reset-heading frame (x forward, y left, z up)", out, draw)

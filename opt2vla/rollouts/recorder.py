@@ -83,6 +83,32 @@ def robot_body_ids(model: mujoco.MjModel) -> np.ndarray:
     return np.flatnonzero(model.body_rootid == model.body_rootid[model.body(g1.BASE_BODY).id])
 
 
+def state_vector(s: Sensing) -> np.ndarray:
+    """The release's ``observation.state`` (N, 78) of every simulation: joint positions and velocities, base angular
+    velocity, projected gravity, measured arm torques."""
+    return np.concatenate([s.joint_pos, s.joint_vel, s.base_ang_vel_local, s.projected_gravity, s.arm_torque], 1)
+
+
+def log_row(s: Sensing, e: int, data: mujoco.MjData, bodies: np.ndarray, t_s: float, ee_target: np.ndarray,
+            force_ref: np.ndarray) -> dict[str, np.ndarray | float]:
+    """Simulation ``e``'s 200 Hz log row (``data`` refreshed to its state), with the commanded targets (world) and
+    palm forces of this step."""
+    return {"t_s": t_s, "joint_pos": s.joint_pos[e], "joint_vel": s.joint_vel[e], "joint_torque": s.joint_torque[e],
+            "ee_target": ee_target, "ee_pos": s.ee_pos[e], "force_ref": force_ref, "palm_force": s.palm_force[e],
+            "body_pos": data.xpos[bodies].copy(), "body_quat": data.xquat[bodies].copy()}
+
+
+def control_log(rows: dict[str, list], model: mujoco.MjModel, bodies: np.ndarray) -> ControlLog:
+    """One episode's log rows (:func:`log_row`, appended per key) as the MCAP writer's ``ControlLog``."""
+    log = {k: np.asarray(v) for k, v in rows.items()}
+    return ControlLog(
+        t_s=log["t_s"], joint_names=g1.JOINT_NAMES, joint_pos=log["joint_pos"], joint_vel=log["joint_vel"],
+        joint_torque=log["joint_torque"], ee_target=log["ee_target"], ee_pos=log["ee_pos"],
+        force_ref=log["force_ref"], palm_force=log["palm_force"],
+        body_names=tuple(model.body(int(b)).name for b in bodies), body_pos=log["body_pos"],
+        body_quat=log["body_quat"])
+
+
 def jpeg_bytes(image: np.ndarray) -> bytes:
     out = io.BytesIO()
     Image.fromarray(image).save(out, format="JPEG", quality=JPEG_QUALITY)
@@ -128,16 +154,10 @@ def record_batch(skill: str, library: ReferenceLibrary, act: Actor, specs: list[
     finally:
         camera.close()
         env.close()
-    body_names = tuple(model.body(int(b)).name for b in robot_bodies)
     episodes = []
     for e, (spec, outcome) in enumerate(zip(specs, outcomes, strict=True)):
-        log = {k: np.asarray(v) for k, v in logs[e].items()}
         scene = json.loads(json.dumps(library.scenes[spec.trajectory] | {"appearance": spec.appearance}))
-        control = ControlLog(
-            t_s=log["t_s"], joint_names=g1.JOINT_NAMES, joint_pos=log["joint_pos"], joint_vel=log["joint_vel"],
-            joint_torque=log["joint_torque"], ee_target=log["ee_target"], ee_pos=log["ee_pos"],
-            force_ref=log["force_ref"], palm_force=log["palm_force"], body_names=body_names,
-            body_pos=log["body_pos"], body_quat=log["body_quat"])
+        control = control_log(logs[e], model, robot_bodies)
         episodes.append(RecordedEpisode(
             spec=spec, skill=skill, target_force_n=float(targets[e]), scene=scene, seed=seed,
             frames={k: np.asarray(v) for k, v in frames[e].items()}, control=control, jpegs=jpegs[e],
@@ -153,12 +173,10 @@ def _capture(views: SimulationViews, s: Sensing, ref, t_s: float, which: np.ndar
     """Append the 200 Hz log row of every recorded simulation and, with ``camera``, its 50 Hz dataset frame."""
     ee_target_local = in_base_frame(ref.ee_pos, s.base_pos, s.base_quat)
     ee_local = in_base_frame(s.ee_pos, s.base_pos, s.base_quat)
+    state = state_vector(s)
     for e in np.flatnonzero(which):
         model, data = views(int(e))
-        row = {"t_s": t_s, "joint_pos": s.joint_pos[e], "joint_vel": s.joint_vel[e], "joint_torque": s.joint_torque[e],
-               "ee_target": ref.ee_pos[e], "ee_pos": s.ee_pos[e], "force_ref": ref.contact_force_n[e],
-               "palm_force": s.palm_force[e], "body_pos": data.xpos[robot_bodies].copy(),
-               "body_quat": data.xquat[robot_bodies].copy()}
+        row = log_row(s, int(e), data, robot_bodies, t_s, ref.ee_pos[e], ref.contact_force_n[e])
         if box_body is not None:
             row["box"] = np.concatenate([data.xpos[box_body], data.xquat[box_body]])
         for key, value in row.items():
@@ -169,8 +187,7 @@ def _capture(views: SimulationViews, s: Sensing, ref, t_s: float, which: np.ndar
         jpegs[e].append((t_s, jpeg_bytes(image)))
         frame = {
             "image": image,
-            "observation.state": np.concatenate([s.joint_pos[e], s.joint_vel[e], s.base_ang_vel_local[e],
-                                                 s.projected_gravity[e], s.arm_torque[e]]),
+            "observation.state": state[e],
             "action": np.concatenate([ee_target_local[e], ref.contact_force_n[e]]),
             "observation.ee_pos": ee_local[e],
             "observation.palm_force": s.palm_force[e],

@@ -20,7 +20,15 @@ import torch
 from opt2vla.vla.encoders import TextEncoder, VisionEncoder
 from opt2vla.vla.features import ReleaseFeatures, episode_frames
 from opt2vla.vla.policy import Opt2VlaPolicy
-from opt2vla.vla.samples import ACTION_KEY, STATE_KEY, ReleaseTable, history_deltas, make_batch
+from opt2vla.vla.samples import (
+    ACTION_KEY,
+    STATE_KEY,
+    TEXT_TOKENS_KEY,
+    VISION_TOKENS_KEY,
+    ReleaseTable,
+    history_deltas,
+    make_batch,
+)
 from opt2vla.vla.training import policy_config
 from schemas.dataset import CAMERA_KEY, DATASET_FPS
 from schemas.vla import CHUNK, VlaTrainingConfig
@@ -37,7 +45,7 @@ def bench_latency(table: ReleaseTable, config: VlaTrainingConfig, variant: str =
     state = torch.from_numpy(table.state[rng.integers(0, len(table.state), 1)])[:, None].expand(-1, 10, -1)
     times = []
     for i in range(WARMUP + repeats):
-        batch = {"observation.state": state, "task": ["Pick up the box firmly."],
+        batch = {STATE_KEY: state, "task": ["Pick up the box firmly."],
                  CAMERA_KEY: torch.from_numpy(rng.integers(0, 256, (1, 3, 240, 320), dtype=np.uint8))}
         start = time.perf_counter()
         policy.predict_action_chunk(batch)
@@ -69,8 +77,8 @@ class _DecodingBatches:
     def __call__(self, rows: np.ndarray, spec) -> dict:
         batch = make_batch(self.table, self.features, rows, spec)
         frames = torch.stack([self.where[int(r)][0].get_frame_at(self.where[int(r)][1]).data for r in rows])
-        batch["observation.vision_tokens"] = self.vision(frames)
-        batch["observation.text_tokens"] = self.text([self.features.prompts[t] for t in self.table.task[rows]])
+        batch[VISION_TOKENS_KEY] = self.vision(frames)
+        batch[TEXT_TOKENS_KEY] = self.text([self.features.prompts[t] for t in self.table.task[rows]])
         return batch
 
 
@@ -99,8 +107,8 @@ class _LeRobotLoaderBatches:
         return {STATE_KEY: state[:, :n], ACTION_KEY: torch.stack([item[ACTION_KEY] for item in items]),
                 "action_is_pad": torch.stack([item[f"{ACTION_KEY}_is_pad"] for item in items]),
                 "future_torque": state[:, n:][..., self.table.torque_columns], "future_torque_is_pad": pad[:, n:],
-                "observation.vision_tokens": self.vision(torch.stack([item[CAMERA_KEY] for item in items])),
-                "observation.text_tokens": self.text([item["task"] for item in items])}
+                VISION_TOKENS_KEY: self.vision(torch.stack([item[CAMERA_KEY] for item in items])),
+                TEXT_TOKENS_KEY: self.text([item["task"] for item in items])}
 
 
 def bench_training(root, table: ReleaseTable, features: ReleaseFeatures, config: VlaTrainingConfig,

@@ -40,13 +40,11 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import nn
 
 from opt2vla.vla.encoders import TEXT_DIM, VISION_DIM, TextEncoder, VisionEncoder
+from opt2vla.vla.samples import ACTION_KEY, STATE_KEY, TEXT_TOKENS_KEY, VISION_TOKENS_KEY, history_deltas
 from schemas.dataset import CAMERA_KEY
 from schemas.vla import AUX_LOSS_WEIGHT, CHUNK, TorqueInput, variant_spec
 
 POLICY_TYPE = "opt2vla_vla"
-STATE_KEY = "observation.state"
-VISION_TOKENS_KEY = "observation.vision_tokens"
-TEXT_TOKENS_KEY = "observation.text_tokens"
 ACTION_DIM = 14
 STATE_DIM = 78
 STD_FLOOR = 1e-3
@@ -82,12 +80,10 @@ class Opt2VlaConfig(PreTrainedConfig):
             self.input_features = {STATE_KEY: PolicyFeature(FeatureType.STATE, (STATE_DIM,)),
                                    CAMERA_KEY: PolicyFeature(FeatureType.VISUAL, (3, 240, 320))}
         if not self.output_features:
-            self.output_features = {"action": PolicyFeature(FeatureType.ACTION, (ACTION_DIM,))}
+            self.output_features = {ACTION_KEY: PolicyFeature(FeatureType.ACTION, (ACTION_DIM,))}
 
     @property
     def observation_delta_indices(self) -> list[int]:
-        from opt2vla.vla.samples import history_deltas
-
         return history_deltas(self.spec.history).tolist()
 
     @property
@@ -196,7 +192,7 @@ class Opt2VlaPolicy(PreTrainedPolicy):
         self.aux_head = nn.Linear(config.width, n_tau) if self.spec.aux else None
         self._dit_output: torch.Tensor | None = None
         self.head.model.register_forward_hook(self._keep_dit_output)
-        for key, dim in ((STATE_KEY, STATE_DIM), ("action", ACTION_DIM)):
+        for key, dim in ((STATE_KEY, STATE_DIM), (ACTION_KEY, ACTION_DIM)):
             mean = torch.zeros(dim) if stats is None else torch.as_tensor(stats[key]["mean"], dtype=torch.float32)
             std = torch.ones(dim) if stats is None else torch.as_tensor(stats[key]["std"], dtype=torch.float32)
             self.register_buffer(f"{key.replace('.', '_')}_mean", mean.reshape(dim))
@@ -280,7 +276,7 @@ class Opt2VlaPolicy(PreTrainedPolicy):
         from transformers.feature_extraction_utils import BatchFeature
 
         backbone, action_input = self._inputs(batch)
-        action = self._normalize(batch["action"].float(), "action")
+        action = self._normalize(batch[ACTION_KEY].float(), ACTION_KEY)
         mask = (~batch["action_is_pad"])[..., None].expand_as(action).float()
         flow = self.head(backbone, BatchFeature(data={**action_input, "action": action, "action_mask": mask}))["loss"]
         info = {"flow_loss": flow.item()}

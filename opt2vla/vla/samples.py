@@ -26,6 +26,8 @@ LEROBOT_DIR = "lerobot"
 TORQUE_SUFFIX = ".torque"
 ACTION_KEY = "action"
 STATE_KEY = "observation.state"
+VISION_TOKENS_KEY = "observation.vision_tokens"
+TEXT_TOKENS_KEY = "observation.text_tokens"
 
 
 @dataclass(frozen=True)
@@ -42,10 +44,6 @@ class ReleaseTable:
     torque_columns: np.ndarray  # indices into the state of the measured arm torques
     stats: dict[str, dict[str, np.ndarray]]  # LeRobot's meta/stats.json: mean and std per feature
     episodes: list[dict]  # the release's meta/episodes.jsonl (skill, band, prompt per episode)
-
-    @property
-    def kinematic_columns(self) -> np.ndarray:
-        return np.setdiff1d(np.arange(self.state.shape[1]), self.torque_columns)
 
 
 def load_release_table(release: Path) -> ReleaseTable:
@@ -115,8 +113,8 @@ def make_batch(table: ReleaseTable, features: ReleaseFeatures, rows: np.ndarray,
     chunk, chunk_pad = _offsets(table, rows, np.arange(CHUNK))
     future, future_pad = _offsets(table, rows, np.arange(1, CHUNK + 1))
     if frames is None:
-        observation = {"observation.vision_tokens": torch.from_numpy(features.vision[rows].astype(np.float32)),
-                       "observation.text_tokens": torch.from_numpy(features.text[table.task[rows]])}
+        observation = {VISION_TOKENS_KEY: torch.from_numpy(features.vision[rows].astype(np.float32)),
+                       TEXT_TOKENS_KEY: torch.from_numpy(features.text[table.task[rows]])}
     else:
         observation = {CAMERA_KEY: torch.from_numpy(frames[rows]),
                        "task": [features.prompts[t] for t in table.task[rows]]}

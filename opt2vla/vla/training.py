@@ -9,7 +9,8 @@ the skill's evaluated hands), and the share of episodes whose mean predicted for
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,16 +62,26 @@ Batches = Callable[[np.ndarray], dict]
 """The policy's inputs for some table rows (cached features, or decoded frames for full fine-tuning)."""
 
 
-@torch.no_grad()
-def _validation_loss(policy: Opt2VlaPolicy, batch_of: Batches, rows: np.ndarray, seed: int) -> float:
-    """The flow loss on fixed validation rows with fixed noise (the RNG state is restored afterwards)."""
+@contextmanager
+def _validating(policy: Opt2VlaPolicy, seed: int) -> Iterator[None]:
+    """Evaluation mode, no gradients and fixed noise for a validation pass; training mode and the training RNG
+    state afterwards, so validating does not change the training run."""
     state = torch.random.get_rng_state()
     torch.manual_seed(seed)
     policy.eval()
-    losses = [policy(batch_of(rows[i:i + VALIDATION_BATCH]))[0].item()
-              for i in range(0, len(rows), VALIDATION_BATCH)]
-    policy.train()
-    torch.random.set_rng_state(state)
+    try:
+        with torch.no_grad():
+            yield
+    finally:
+        policy.train()
+        torch.random.set_rng_state(state)
+
+
+def _validation_loss(policy: Opt2VlaPolicy, batch_of: Batches, rows: np.ndarray, seed: int) -> float:
+    """The flow loss on fixed validation rows."""
+    with _validating(policy, seed):
+        losses = [policy(batch_of(rows[i:i + VALIDATION_BATCH]))[0].item()
+                  for i in range(0, len(rows), VALIDATION_BATCH)]
     return float(np.mean(losses))
 
 
@@ -81,17 +92,12 @@ def _first_step_errors(predicted: np.ndarray, true: np.ndarray, hands: list[int]
     return 100.0 * float(ee.mean()), float(forces.mean())
 
 
-@torch.no_grad()
 def _validation_errors(policy: Opt2VlaPolicy, table: ReleaseTable, batch_of: Batches, rows: np.ndarray,
                        seed: int) -> tuple[float, float]:
-    """First-step errors on fixed validation rows (fixed noise, RNG restored; both hands' forces), for the curves."""
-    state = torch.random.get_rng_state()
-    torch.manual_seed(seed)
-    policy.eval()
-    predicted = np.concatenate([policy.predict_action_chunk(batch_of(rows[i:i + VALIDATION_BATCH]))[:, 0].numpy()
-                                for i in range(0, len(rows), VALIDATION_BATCH)])
-    policy.train()
-    torch.random.set_rng_state(state)
+    """First-step errors on fixed validation rows (both hands' forces), for the curves."""
+    with _validating(policy, seed):
+        predicted = np.concatenate([policy.predict_action_chunk(batch_of(rows[i:i + VALIDATION_BATCH]))[:, 0]
+                                    .numpy() for i in range(0, len(rows), VALIDATION_BATCH)])
     return _first_step_errors(predicted, table.action[rows], [0, 1])
 
 
