@@ -52,8 +52,8 @@ _SHELF_POSITIONS = tuple((dx, dy) for dx in (-0.02, 0.0, 0.02) for dy in (-0.03,
 # for the tracking rewards.
 _BENCH_TRAINING = PPOSettings(num_envs=128, iterations=0, imitation_rounds=3)
 
-# VLA steps (batch 32, one core: ~0.15 s a step with cached features, measured on the local release). local: C0 and
-# C7 in ~2.5 min each, beside ~3 min of features; bench: all nine variants; paper: the paper's 40 000-step checkpoint.
+# VLA steps (batch 32, one core, cached features). local: C0 and C7, ~4 min each beside ~3.4 min of features in
+# `make factory` (its log, next to test runs); bench: all nine variants; paper: the paper's 40 000-step checkpoint.
 _LOCAL_VLA_STEPS = 1000
 _BENCH_VLA_STEPS = 3000
 
