@@ -91,6 +91,8 @@ class PPOSettings(BaseModel):
     critic_warmup_iterations: int = Field(0, ge=0, description=(
         "PPO iterations with the actor frozen after the warm start, so the first policy gradients use a fitted "
         "critic instead of undoing the imitation"))
-    imitation_action_noise: float = Field(0.2, ge=0, description="std of the noise added to every executed "
-                                                                  "action, so the data covers recoveries")
+    imitation_action_noise: float = Field(0.05, ge=0, description=(
+        "std of the noise added to every executed action, so the data covers recoveries; of the order of the "
+        "student's own action error (at 0.2 the teacher's labels answer the shaken states, and a local pickup "
+        "student fit them 7x worse and succeeded 14 % after the first round, against 59 % at 0.05)"))
     torch_threads: int = Field(2, ge=1, description="torch threads for the PPO update (collection is physics-bound)")

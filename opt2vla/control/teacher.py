@@ -73,6 +73,7 @@ class TeacherGains:
     force: float = 0.6  # extra hand force per newton of force error
     force_integral_per_s: float = 15.0
     force_integral_limit_n: float = 25.0  # the most force the integral term adds (anti-windup)
+    carry_time_constant_s: float = 0.2  # how fast an executed arm deviation no integral absorbs fades (follow)
 
 
 class PrivilegedTeacher:
@@ -94,16 +95,18 @@ class PrivilegedTeacher:
         self._regulated = np.zeros((num_envs, 2), dtype=bool)
         self._force_direction = np.zeros((num_envs, 2, len(ARM_JOINTS["left"])))
         self._integral_map = np.zeros((num_envs, 2, len(ARM_JOINTS["left"]), 3))
+        self._carry = np.zeros((num_envs, len(g1.JOINT_NAMES)))  # executed arm deviations, see :meth:`follow`
 
     def reset(self, ids: np.ndarray) -> None:
         self._force_integral[ids] = 0.0
         self._position_integral[ids] = 0.0
+        self._carry[ids] = 0.0
 
     def action(self, robot_qpos: np.ndarray, palm_force: np.ndarray, ref, object_qpos: np.ndarray) -> np.ndarray:
         """Joint-position targets (N, 29) for the next control period. ``robot_qpos`` (N, 36) measured,
         ``palm_force`` (N, 2) measured, ``ref`` the reference sample at the end of the period, ``object_qpos``
         (N, k) the scene's free bodies."""
-        target = ref.joint_pos + (ref.joint_torque / self.kp if self.torque_feedforward else 0.0)
+        target = ref.joint_pos + (ref.joint_torque / self.kp if self.torque_feedforward else 0.0) + self._carry
         regulated = force_regulated(self.skill, ref.hand_in_contact, object_qpos) & self.force_loop
         g, dt = self.gains, CONTROL_DT_S
         for e in range(self.num_envs):
@@ -142,29 +145,39 @@ class PrivilegedTeacher:
         return target
 
     def follow(self, executed: np.ndarray, ids: np.ndarray) -> None:
-        """Make the integrators of simulations ``ids`` account for the joint targets that were executed instead
-        of the last :meth:`action` (back-calculation, as in tracking anti-windup): the difference at each arm is
-        absorbed by the integral term the hand's loop acts through (the force integral along the contact normal,
-        or the palm position integral), within its limit.
+        """Make simulations ``ids`` continue from the joint targets that were executed instead of the last
+        :meth:`action` (back-calculation, as in tracking anti-windup). At each arm, the part of the difference an
+        integral acts through is absorbed by it (the force integral along the contact normal, or the palm
+        position integral), within its limit; the rest (the arm's posture about the palm task, which no feedback
+        term of the teacher observes) is carried into the next targets and fades with
+        ``carry_time_constant_s``.
 
         Under DAgger a student drives: without this the teacher's integrators sum errors along a trajectory its own
-        actions did not make, and its labels depend on a state the student cannot observe. With it the label is
-        the student's last action (which the student observes) plus the teacher's correction from the current
-        state: a function of what the student sees."""
+        actions did not make, and each label snaps the arm back to the TO's joint posture, which the student does
+        not observe (its inputs hold end-effector targets, not TO joints): on its own states those labels could
+        not be fit (arm action MSE 60x that on the teacher's states in a local pickup exploration; 3.5x with the
+        carry). With it the label
+        is the student's last action (which the student observes) plus the teacher's correction from the current
+        state: a function of what the student sees. The legs are not carried: their TO posture is the stance."""
         g = self.gains
         force_limit = g.force_integral_limit_n / g.force_integral_per_s
         position_limit = g.position_integral_limit_m / g.position_integral_per_s
+        fade = np.exp(-CONTROL_DT_S / g.carry_time_constant_s) if g.carry_time_constant_s > 0 else 0.0
         for e in ids:
             for h, side in enumerate(g1.HANDS):
-                delta = executed[e, ARM_JOINTS[side]] - self._target[e, ARM_JOINTS[side]]
+                joints = ARM_JOINTS[side]
+                delta = executed[e, joints] - self._target[e, joints]
                 if self._regulated[e, h]:
                     v = self._force_direction[e, h]
-                    self._force_integral[e, h] = np.clip(self._force_integral[e, h] + delta @ v / (v @ v),
-                                                         -force_limit, force_limit)
+                    before = self._force_integral[e, h]
+                    self._force_integral[e, h] = np.clip(before + delta @ v / (v @ v), -force_limit, force_limit)
+                    absorbed = (self._force_integral[e, h] - before) * v
                 else:
                     shift = np.linalg.lstsq(self._integral_map[e, h], delta, rcond=None)[0]
-                    self._position_integral[e, h] = np.clip(self._position_integral[e, h] + shift,
-                                                            -position_limit, position_limit)
+                    before = self._position_integral[e, h].copy()
+                    self._position_integral[e, h] = np.clip(before + shift, -position_limit, position_limit)
+                    absorbed = self._integral_map[e, h] @ (self._position_integral[e, h] - before)
+                self._carry[e, joints] = fade * (self._carry[e, joints] + delta - absorbed)
 
     def _integral(self, e: int, h: int, error: np.ndarray, regulated: bool) -> np.ndarray:
         """Integral term of the palm position error where the force loop does not act: in free space (the hand
