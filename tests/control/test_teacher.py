@@ -10,7 +10,7 @@ import torch
 from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import run_first_episodes, sustained_window, teacher_actor
-from opt2vla.control.teacher import ARM_JOINTS
+from opt2vla.control.teacher import ARM_JOINTS, TeacherGains
 from opt2vla.control.training import collect_dagger_round
 from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.geometry import box_corners
@@ -116,11 +116,11 @@ def test_dagger_labels_are_the_teachers_actions_on_the_students_own_states(libra
     assert labels.abs().mean() > 0.1  # the teacher asks for the reach the zero student never makes
 
 
-def test_the_teachers_integrators_follow_an_executed_deviation(wipe_library):
-    """Back-calculation: executing the teacher's action plus a deviation along what an integral acts through (the
-    pressing hand's force direction, the free hand's palm-position integral) makes the teacher's next action, at
-    the same state, continue from the executed one; executing its own action changes nothing."""
-    env = ForceTrackingEnv("wipe", wipe_library, Variant.FCT, 1, EVALUATION, seed=0, trajectories=np.array([0]))
+def _wiping_teacher_after(library: ReferenceLibrary, executed_deviation) -> tuple[np.ndarray, np.ndarray]:
+    """Drive one wipe env by its teacher until the right hand presses (force loop on, left hand free), then let a
+    copy of the teacher follow its own action and another copy its action plus ``executed_deviation(teacher)``;
+    returns (deviation, the second copy's next action minus the first's) at the same state."""
+    env = ForceTrackingEnv("wipe", library, Variant.FCT, 1, EVALUATION, seed=0, trajectories=np.array([0]))
     try:
         teacher = env.teacher
         for _ in range(env.max_episode_length):
@@ -130,17 +130,47 @@ def test_the_teachers_integrators_follow_an_executed_deviation(wipe_library):
             env.step(torch.from_numpy(action).float())
         assert teacher._regulated[0, 1] and not teacher._regulated[0, 0]
         own, shifted = copy.deepcopy(teacher), copy.deepcopy(teacher)
-        left, right = (ARM_JOINTS[side] for side in ("left", "right"))
-        deviation = np.zeros((1, 29))
-        deviation[0, right] = 0.02 * teacher._force_direction[0, 1] / np.linalg.norm(teacher._force_direction[0, 1])
-        deviation[0, left] = teacher._integral_map[0, 0] @ np.array([0.002, -0.001, 0.001])
+        deviation = executed_deviation(teacher)
         target = teacher._target.copy()
         own.follow(target, np.array([0]))
         shifted.follow(target + deviation, np.array([0]))
+        np.testing.assert_array_equal(own._force_integral, teacher._force_integral)
         qpos = env.sim.qpos()
         reference = env.library.sample(env._trajectory, env._t + CONTROL_DT_S)
         inputs = (qpos[:, :N_ROBOT_QPOS], env._palm_force, reference, qpos[:, N_ROBOT_QPOS:])
-        np.testing.assert_allclose(shifted.action(*inputs) - own.action(*inputs), deviation, atol=1e-9)
-        np.testing.assert_array_equal(own._force_integral, teacher._force_integral)
+        return deviation, shifted.action(*inputs) - own.action(*inputs)
     finally:
         env.close()
+
+
+def test_the_teachers_integrators_follow_an_executed_deviation(wipe_library):
+    """Back-calculation: executing the teacher's action plus a deviation along what an integral acts through (the
+    pressing hand's force direction, the free hand's palm-position integral) makes the teacher's next action, at
+    the same state, continue from the executed one; executing its own action changes nothing."""
+    def along_the_integrals(teacher) -> np.ndarray:
+        deviation = np.zeros((1, 29))
+        direction = teacher._force_direction[0, 1]
+        deviation[0, ARM_JOINTS["right"]] = 0.02 * direction / np.linalg.norm(direction)
+        deviation[0, ARM_JOINTS["left"]] = teacher._integral_map[0, 0] @ np.array([0.002, -0.001, 0.001])
+        return deviation
+
+    deviation, shift = _wiping_teacher_after(wipe_library, along_the_integrals)
+    np.testing.assert_allclose(shift, deviation, atol=1e-9)
+
+
+def test_the_teacher_carries_an_arm_posture_no_integral_absorbs_and_not_the_legs(wipe_library):
+    """A deviation of the free arm's posture orthogonal to its palm-position integral, and of a leg, are not
+    absorbed by any integral: the arm's is carried into the next action, faded by one control step of
+    ``carry_time_constant_s``; the leg's is not (the stance follows the TO)."""
+    def about_the_palm_task(teacher) -> np.ndarray:
+        deviation = np.zeros((1, 29))
+        integral_map = teacher._integral_map[0, 0]
+        null = np.linalg.svd(integral_map.T)[2][-1]  # orthogonal to what the position integral moves
+        deviation[0, ARM_JOINTS["left"]] = 0.03 * null
+        deviation[0, 0] = 0.05  # left hip pitch
+        return deviation
+
+    deviation, shift = _wiping_teacher_after(wipe_library, about_the_palm_task)
+    fade = np.exp(-CONTROL_DT_S / TeacherGains().carry_time_constant_s)
+    np.testing.assert_allclose(shift[0, ARM_JOINTS["left"]], fade * deviation[0, ARM_JOINTS["left"]], atol=1e-9)
+    assert abs(shift[0, 0]) < 1e-12
