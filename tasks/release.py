@@ -9,7 +9,7 @@ import json
 import tempfile
 from pathlib import Path
 
-from prefect import task
+from prefect import get_run_logger, task
 from prefect.artifacts import create_markdown_artifact
 
 from opt2vla.dataset.card import FORCE_PLOT, dataset_card, plot_force_by_band
@@ -25,6 +25,7 @@ from schemas.artifacts import ArtifactRef
 from schemas.dataset import ReleaseConfig
 from storage import artifact_digest, fetch_artifact, find_artifact, open_store, write_artifact
 from storage.releases import RELEASE_STAGE, list_releases, publish_release
+from tasks.quiet import quiet_media_and_progress
 
 CONTROLLER_FILES = ("policy.pt", "policy.onnx", "checkpoint.pt")
 
@@ -45,16 +46,22 @@ def _next_version(store, name: str) -> str:
     return f"v{len(list_releases(store, name)) + 1}"
 
 
-@task(name="build-release", task_run_name="release {config.name}")
+@task(name="build-release", task_run_name="release {config.name}", log_prints=False)
 def build_release(config: ReleaseConfig, preset: str, seed: int, shards: dict[str, list[ArtifactRef]],
                   libraries: dict[str, ArtifactRef], controllers: dict[str, ArtifactRef], store_url: str,
                   version: str | None = None) -> dict:
-    """Aggregate, export, card, publish. Returns the version record (an existing one if nothing changed)."""
+    """Aggregate, export, card, publish. Returns the version record (an existing one if nothing changed).
+
+    ``log_prints`` off: ``datasets`` hashes the GR00T export's generator with dill, which reads the bytecode that
+    ``dis`` prints into a captured stdout; under Prefect's print-to-log that disassembly went to the run log
+    instead (and dill found no globals)."""
+    quiet_media_and_progress()
+    logger = get_run_logger()
     store = open_store(store_url)
     digest = release_digest(config, shards, libraries, controllers)
     published = [r for r in list_releases(store, config.name) if r["digest"] == digest]
     if published and version in (None, published[-1]["version"]):
-        print(f"release {config.name}@{published[-1]['version']} already holds these inputs")
+        logger.info("release %s@%s already holds these inputs", config.name, published[-1]["version"])
         return published[-1]
     if find_artifact(store, RELEASE_STAGE, digest) is None:
         with tempfile.TemporaryDirectory(prefix="release_") as tmp:

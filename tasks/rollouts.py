@@ -19,6 +19,7 @@ from opt2vla.rollouts.shard import record_shard
 from schemas.artifacts import ArtifactRef
 from schemas.dataset import RolloutConfig
 from storage import artifact_digest, find_artifact, open_store, write_artifact
+from tasks.quiet import quiet_media_and_progress
 from tasks.to_generation import load_library
 
 STAGE = "rollouts"
@@ -57,6 +58,7 @@ def _cache_key(context, p: dict) -> str:
       task_run_name="record {skill} shard {shard}")
 def record_rollout_shard(skill: str, shard: int, specs: list[EpisodeSpec], config: RolloutConfig,
                          library: ArtifactRef, controller: ArtifactRef, store_url: str) -> ArtifactRef:
+    quiet_media_and_progress()
     store = open_store(store_url)
     digest = shard_digest(skill, shard, specs, config, library, controller)
     with tempfile.TemporaryDirectory(prefix="rollouts_") as tmp:

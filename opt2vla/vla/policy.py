@@ -26,10 +26,9 @@ installed wheels); C8's trained encoders are.
 
 from __future__ import annotations
 
-import contextlib
-import io
 from collections import deque
 from dataclasses import dataclass, field
+from unittest import mock
 
 import numpy as np
 import torch
@@ -166,7 +165,8 @@ def _action_head(config: Opt2VlaConfig):
         vl_self_attention_cfg={"num_attention_heads": config.heads, "attention_head_dim": head_dim,
                                "num_layers": config.backbone_attention_layers, "dropout": 0.0,
                                "final_dropout": False})
-    with contextlib.redirect_stdout(io.StringIO()):  # the head prints its parameter counts
+    # the head prints its parameter counts; under Prefect's print-to-log a redirected stdout would not hide them
+    with mock.patch("builtins.print", lambda *args, **kwargs: None):
         head = FlowmatchingActionHead(head_config)
     slow, fast = _one_embodiment_linear()
     for module in head.modules():

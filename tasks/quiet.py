@@ -1,0 +1,18 @@
+"""Keep third-party chatter out of the stages' run logs, so a newcomer can read what a stage did.
+
+Video encoding (LeRobot's writer, through PyAV) restores FFmpeg's default log callback after each file, and FFmpeg's
+default level prints x264's statistics and every muxer notice (about 500 lines per local release); ``datasets``
+draws a ``Map`` bar per episode it saves. Errors still come through.
+"""
+
+from __future__ import annotations
+
+import av.logging
+import datasets
+
+
+def quiet_media_and_progress() -> None:
+    """FFmpeg at its error level and no ``datasets`` progress bars, in the calling process (tasks run in pool
+    workers, so each task calls it)."""
+    av.logging.set_libav_level(av.logging.ERROR)
+    datasets.disable_progress_bars()
