@@ -30,7 +30,8 @@ DEFAULT_FCT_PARAMS = FctTrainingParams()
 
 @flow(name="fct_training", log_prints=True)
 def fct_training(params: FctTrainingParams = DEFAULT_FCT_PARAMS) -> dict[str, ArtifactRef]:
-    """Train each (skill, variant) with PPO on its skill's reference library (generated first if missing).
+    """Train each (skill, variant) on its skill's reference library (generated first if missing): DAgger from the
+    privileged teacher, then the preset's PPO iterations (none in the CPU presets).
     Trainings run one after another: each already uses both cores."""
     preset = get_preset(params.preset)
     libraries = {s: existing_library(preset.to_generation[s], params.store) for s in params.skills}

@@ -83,7 +83,8 @@ def stage_fct(
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
 ) -> None:
-    """Train force-conditioned controllers with PPO on the skills' TO libraries (generated first if missing)."""
+    """Train the force-conditioned controllers (MO / FC / FCT) on the skills' TO libraries (generated first if missing):
+    DAgger from the privileged feedback teacher, then PPO fine-tuning where the preset asks for iterations."""
     variants = checked_variants(variant)
     skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url)
 
