@@ -19,8 +19,10 @@ class Randomization(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    ref_ee_pos_std_m: float = Field(0.02, ge=0)
-    ref_contact_force_std_n: float = Field(2.0, ge=0)
+    ref_ee_pos_std_m: float = Field(0.02, ge=0, description=(
+        "the end-effector commands' noise, drawn once per episode and followed by the teacher (see the env)"))
+    ref_contact_force_std_n: float = Field(2.0, ge=0, description=(
+        "the force commands' noise, drawn once per episode and followed by the teacher"))
     joint_pos_std_rad: float = Field(0.0875, ge=0)
     joint_vel_std_rad_s: float = Field(0.075, ge=0)
     base_lin_vel_std_m_s: float = Field(0.075, ge=0)

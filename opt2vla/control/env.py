@@ -9,6 +9,7 @@ masking; end-effector positions are expressed in the base frame.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -97,6 +98,7 @@ class ForceTrackingEnv(VecEnv):
         self._kd0 = np.array([kd[j] for j in g1.JOINT_NAMES])
         self._kp, self._kd = np.tile(self._kp0, (num_envs, 1)), np.tile(self._kd0, (num_envs, 1))
         self._strength = np.ones((num_envs, N_JOINTS))
+        self._ee_command_offset, self._force_command_offset = np.zeros((num_envs, 12)), np.zeros((num_envs, 2))
         self._torque_limit = self.sim.model.jnt_actfrcrange[1: 1 + N_JOINTS, 1]
         max_delay = int(np.rint(self.cfg.randomization.action_delay_s[1] / CONTROL_DT_S))
         self._delay = ActionDelay(num_envs, max_delay, N_JOINTS)
@@ -133,6 +135,8 @@ class ForceTrackingEnv(VecEnv):
         self._kp[ids] = self._kp0 * draw.kp_factor
         self._kd[ids] = self._kd0 * draw.kd_factor
         self._strength[ids] = draw.motor_strength
+        self._ee_command_offset[ids] = draw.ee_command_offset_m
+        self._force_command_offset[ids] = draw.force_command_offset_n
         self.sim.set_pd(ids, self._kp[ids] * draw.motor_strength, self._kd[ids] * draw.motor_strength)
         self.sim.set_gravity(ids, np.outer(draw.gravity_factor, self.sim.model.opt.gravity))
         self._delay.reset(ids, draw.action_delay_steps, np.zeros((n, N_JOINTS)))
@@ -158,16 +162,19 @@ class ForceTrackingEnv(VecEnv):
         self._palm_force = s.palm_force  # what the teacher's force loop measures
         noise = observation_noise(self.cfg.randomization, self.rng, self.num_envs)
         ref_rot = quat_to_matrix(ref.base_quat)
+        # the commands as the actor reads them, which the teacher follows (teacher_action)
+        self._ee_command_offset_world = np.einsum("nij,nkj->nki", quat_to_matrix(s.base_quat),
+                                                  self._ee_command_offset.reshape(self.num_envs, -1, 3))
         values = {
             "base_lin_vel": s.base_lin_vel_local + noise["base_lin_vel"],
             "base_ang_vel": s.base_ang_vel_local + noise["base_ang_vel"],
             "projected_gravity": s.projected_gravity + noise["projected_gravity"],
             "joint_pos_history": self._joint_history.flat(),
             "joint_vel": s.joint_vel + noise["joint_vel"],
-            "ref_ee_pos": in_base_frame(ref.ee_pos, s.base_pos, s.base_quat) + noise["ref_ee_pos"],
+            "ref_ee_pos": in_base_frame(ref.ee_pos, s.base_pos, s.base_quat) + self._ee_command_offset,
             "action_history": self._action_history.flat(),
             "arm_torque": s.arm_torque,
-            "ref_contact_force": ref.contact_force_n + noise["ref_contact_force"],
+            "ref_contact_force": ref.contact_force_n + self._force_command_offset,
             "base_pos": s.base_pos,
             "base_ori": orientation_error(np.broadcast_to(IDENTITY_QUAT, s.base_quat.shape), s.base_quat),
             "ee_pos": in_base_frame(s.ee_pos, s.base_pos, s.base_quat),
@@ -225,9 +232,19 @@ class ForceTrackingEnv(VecEnv):
     def teacher_action(self) -> np.ndarray:
         """The privileged teacher's action for the next control period (``teacher.py``), with the variant's loops:
         MO without the force loop and the TO torque feedforward, FC without the feedforward, FCT with both. It
-        labels the states the student visits (DAgger, ``training.py``)."""
+        labels the states the student visits (DAgger, ``training.py``).
+
+        The teacher follows the end-effector and force commands as the actor observes them, with their noise
+        (the paper's noise on the references stands for the planner's command errors): a controller must track
+        the command it is given. Labels computed from the clean references would be a function the actor cannot
+        see, and its least-squares fit shrinks every commanded motion and force toward the data's mean (errors
+        in variables): the local wipe student held its force to 1 N but stroked 2-5 cm of a 7 cm plan. The noise
+        is one offset per episode (``randomization.sample_episode``), not a new draw each step: a teacher that
+        followed a 2 cm jitter at 200 Hz shook the arms, and its labels could not be fit (action MSE 100x)."""
         qpos = self.sim.qpos()
         ref = self.library.sample(self._trajectory, self._t + CONTROL_DT_S)
+        ref = dataclasses.replace(ref, ee_pos=ref.ee_pos + self._ee_command_offset_world,
+                                  contact_force_n=np.maximum(ref.contact_force_n + self._force_command_offset, 0.0))
         target = self.teacher.action(qpos[:, :N_ROBOT_QPOS], self._palm_force, ref, qpos[:, N_ROBOT_QPOS:])
         return (target - self.sim.default_joint_pos) / self.cfg.action_scale
 

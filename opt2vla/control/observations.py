@@ -62,6 +62,15 @@ def group_terms(variant: Variant) -> dict[str, tuple[ObsTerm, ...]]:
     return {"policy": tuple(t for t in used if t.actor), "privileged": tuple(t for t in used if not t.actor)}
 
 
+def actor_columns(variant: Variant) -> dict[str, slice]:
+    """Where each of the actor's observation terms sits in its ``policy`` vector."""
+    columns, start = {}, 0
+    for term in group_terms(variant)["policy"]:
+        columns[term.name] = slice(start, start + term.dim)
+        start += term.dim
+    return columns
+
+
 def group_dims(variant: Variant) -> dict[str, int]:
     return {group: sum(t.dim for t in terms) for group, terms in group_terms(variant).items()}
 

@@ -20,6 +20,8 @@ class EpisodeRandomization:
     gravity_factor: np.ndarray  # (N,)
     action_delay_steps: np.ndarray  # (N,) whole control periods
     table_height_offset_m: np.ndarray  # (N,)
+    ee_command_offset_m: np.ndarray  # (N, 12) on the end-effector targets, base frame
+    force_command_offset_n: np.ndarray  # (N, 2) on the palm force references
 
 
 def sample_episode(config: Randomization, rng: np.random.Generator, n: int, n_joints: int = 29) -> EpisodeRandomization:
@@ -34,6 +36,8 @@ def sample_episode(config: Randomization, rng: np.random.Generator, n: int, n_jo
         gravity_factor=uniform(config.gravity_factor, n),
         action_delay_steps=np.rint(delay_s / CONTROL_DT_S).astype(int),
         table_height_offset_m=uniform(config.table_height_offset_m, n),
+        ee_command_offset_m=rng.normal(0.0, config.ref_ee_pos_std_m, (n, 12)),
+        force_command_offset_n=rng.normal(0.0, config.ref_contact_force_std_n, (n, 2)),
     )
 
 
@@ -45,6 +49,4 @@ def observation_noise(config: Randomization, rng: np.random.Generator, n: int) -
         "base_lin_vel": rng.normal(0.0, config.base_lin_vel_std_m_s, (n, 3)),
         "base_ang_vel": rng.normal(0.0, config.base_ang_vel_std_rad_s, (n, 3)),
         "projected_gravity": rng.normal(0.0, config.gravity_proj_std, (n, 3)),
-        "ref_ee_pos": rng.normal(0.0, config.ref_ee_pos_std_m, (n, 12)),
-        "ref_contact_force": rng.normal(0.0, config.ref_contact_force_std_n, (n, 2)),
     }

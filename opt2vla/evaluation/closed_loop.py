@@ -25,7 +25,7 @@ import torch
 from tensordict import TensorDict
 
 from opt2vla.control.env import ForceTrackingEnv
-from opt2vla.control.observations import group_terms
+from opt2vla.control.observations import actor_columns
 from opt2vla.control.references import ReferenceLibrary, ReferenceSample
 from opt2vla.control.rollout import Actor, run_first_episodes
 from opt2vla.dataset.mcap_log import ControlLog
@@ -95,11 +95,8 @@ class HorizonLibrary(ReferenceLibrary):
 
 def _command_columns(variant: Variant) -> tuple[slice, slice]:
     """Where ``ref_ee_pos`` (12) and ``ref_contact_force`` (2) sit in the actor's observation."""
-    offsets, start = {}, 0
-    for term in group_terms(variant)["policy"]:
-        offsets[term.name] = slice(start, start + term.dim)
-        start += term.dim
-    return offsets["ref_ee_pos"], offsets["ref_contact_force"]
+    columns = actor_columns(variant)
+    return columns["ref_ee_pos"], columns["ref_contact_force"]
 
 
 class _ClosedLoop:

@@ -31,8 +31,11 @@ def test_episode_draws_stay_in_the_papers_ranges_and_are_seeded():
 
 
 def test_observation_noise_has_the_tables_standard_deviations():
+    """Per step for the proprioception; once per episode for the commands (the teacher follows them)."""
     noise = observation_noise(Randomization(), np.random.default_rng(1), 20000)
-    assert noise["ref_ee_pos"].std() == pytest.approx(0.02, rel=0.02)
-    assert noise["ref_contact_force"].std() == pytest.approx(2.0, rel=0.02)
+    commands = sample_episode(Randomization(), np.random.default_rng(1), 20000)
+    assert commands.ee_command_offset_m.std() == pytest.approx(0.02, rel=0.02)
+    assert commands.force_command_offset_n.std() == pytest.approx(2.0, rel=0.02)
+    assert not {"ref_ee_pos", "ref_contact_force"} & set(noise)
     assert noise["joint_pos"].std() == pytest.approx(0.0875, rel=0.02)
     assert noise["projected_gravity"].std() == pytest.approx(0.0375, rel=0.02)

@@ -2,18 +2,20 @@
 with the contact model of the robot and scenes; DAgger labels are the teacher's actions on the student's states."""
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
 import torch
 
-from opt2vla.control.env import ForceTrackingEnv
+from opt2vla.control.env import ForceTrackingEnv, in_base_frame
+from opt2vla.control.observations import actor_columns
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import run_first_episodes, sustained_window, teacher_actor
 from opt2vla.control.teacher import ARM_JOINTS, TeacherGains
 from opt2vla.control.training import collect_dagger_round
 from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
-from opt2vla.geometry import box_corners
+from opt2vla.geometry import box_corners, quat_to_matrix
 from opt2vla.sim.batched import CONTROL_DT_S, N_ROBOT_QPOS
 from opt2vla.skills.box_pickup import BOX_HALF_M
 from opt2vla.trajopt.library import Case, solve_group, tables
@@ -174,3 +176,37 @@ def test_the_teacher_carries_an_arm_posture_no_integral_absorbs_and_not_the_legs
     fade = np.exp(-CONTROL_DT_S / TeacherGains().carry_time_constant_s)
     np.testing.assert_allclose(shift[0, ARM_JOINTS["left"]], fade * deviation[0, ARM_JOINTS["left"]], atol=1e-9)
     assert abs(shift[0, 0]) < 1e-12
+
+
+def test_the_teacher_follows_the_commands_as_the_actor_reads_them(wipe_library):
+    """With the references' noise on (the paper's stand-in for command errors; one offset per episode), the teacher
+    tracks the noisy end-effector and force commands the actor observes, not the clean ones: its action equals the same
+    teacher's on the next reference shifted by the observed offsets (end effectors rotated from the base frame
+    into the world), and differs from its action on the clean reference."""
+    config = ControlEnvConfig(randomization=EVALUATION_RANDOMIZATION.model_copy(
+        update={"ref_ee_pos_std_m": 0.02, "ref_contact_force_std_n": 2.0}))
+    env = ForceTrackingEnv("wipe", wipe_library, Variant.FCT, 1, config, seed=0, trajectories=np.array([0]))
+    try:
+        for _ in range(env.max_episode_length):
+            if env.current_references().hand_in_contact[0, 1]:
+                break
+            obs, *_ = env.step(torch.from_numpy(env.teacher_action()).float())
+        columns = actor_columns(Variant.FCT)
+        s, now = env.sim.sense(), env.current_references()
+        seen_ee = obs["policy"][0, columns["ref_ee_pos"]].double().numpy().reshape(4, 3)
+        seen_force = obs["policy"][0, columns["ref_contact_force"]].double().numpy()
+        clean_ee = in_base_frame(now.ee_pos, s.base_pos, s.base_quat).reshape(4, 3)
+        rotation = quat_to_matrix(s.base_quat)[0]
+        nxt = env.library.sample(env._trajectory, env._t + CONTROL_DT_S)
+        followed = dataclasses.replace(nxt, ee_pos=nxt.ee_pos + (rotation @ (seen_ee - clean_ee).T).T[None],
+                                       contact_force_n=np.maximum(nxt.contact_force_n + seen_force
+                                                                  - now.contact_force_n, 0.0))
+        qpos = env.sim.qpos()
+        inputs = (qpos[:, :N_ROBOT_QPOS], env._palm_force)
+        expected, clean = (copy.deepcopy(env.teacher).action(*inputs, ref, qpos[:, N_ROBOT_QPOS:])
+                           for ref in (followed, nxt))
+        label = env.teacher_action()
+    finally:
+        env.close()
+    np.testing.assert_allclose(label, (expected - env.sim.default_joint_pos) / env.cfg.action_scale, atol=1e-4)
+    assert np.abs(expected - clean).max() > 1e-3
