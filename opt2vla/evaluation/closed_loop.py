@@ -112,6 +112,7 @@ class _ClosedLoop:
         self.issued: list[np.ndarray] = []  # per control step, (N, 2)
         self.chunk: np.ndarray | None = None
         self.command = np.zeros((env.num_envs, 14))
+        self.command_base = np.tile([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], (env.num_envs, 1))
         self.views = SimulationViews(env.sim) if planner is not None or log else None
         self.camera = CameraRenderer(env.sim.model) if planner is not None else None
         self.log = log
@@ -141,6 +142,7 @@ class _ClosedLoop:
 
     def act(self, env: ForceTrackingEnv, obs: TensorDict) -> torch.Tensor:
         policy_obs = obs["policy"].clone()
+        self.command_base = env.sim.qpos()[:, :7].copy()  # the base frame the commands are read in (now)
         vla_step = self.step - self.start_step
         if self.planner is None or vla_step < 0:  # the reference commands, as the observation holds them
             self.command = torch.cat([policy_obs[:, self.ee_cols], policy_obs[:, self.force_cols]], 1).numpy()
@@ -166,9 +168,11 @@ class _ClosedLoop:
             self._log(step, s, alive)
 
     def _log(self, step: int, s: Sensing, alive: np.ndarray) -> None:
-        """The release's log row of every live simulation, with the command executed during this step."""
+        """The release's log row of every live simulation, with the command executed during this step (its
+        end-effector targets in the world through the base pose they were read at, before the step)."""
         local = self.command[:, :12].reshape(-1, 4, 3)
-        target = np.einsum("nij,nkj->nki", quat_to_matrix(s.base_quat), local) + s.base_pos[:, None, :]
+        base_pos, base_quat = self.command_base[:, :3], self.command_base[:, 3:7]
+        target = np.einsum("nij,nkj->nki", quat_to_matrix(base_quat), local) + base_pos[:, None, :]
         for e in np.flatnonzero(alive):
             _, data = self.views(int(e))
             row = log_row(s, int(e), data, self.bodies, step * CONTROL_DT_S, target[e], self.command[e, 12:])
