@@ -19,7 +19,7 @@ def test_the_plan_alternates_the_bands_present_and_is_a_function_of_its_seed(lib
 
 
 def test_a_recorded_batch_holds_consistent_frames_logs_and_metadata(library, tmp_path):
-    """A zero policy keeps the default pose: the robot stands, never grips, and every stream has its rate."""
+    """A zero policy goes to the default pose: the robot stands, never grips, and every stream has its rate."""
     specs = [EpisodeSpec(index=0, trajectory=0, appearance=1), EpisodeSpec(index=1, trajectory=1, appearance=4)]
     episodes = record_batch("box_pickup", library, lambda env, obs: torch.zeros(len(obs), 29), specs, seed=0)
     for ep, spec in zip(episodes, specs, strict=True):
@@ -32,7 +32,9 @@ def test_a_recorded_batch_holds_consistent_frames_logs_and_metadata(library, tmp
         np.testing.assert_allclose(ep.frames["observation.state"][:, :29],
                                    ep.control.joint_pos[::CONTROL_STEPS_PER_FRAME])
         assert ep.target_force_n == library.target_force_n[spec.trajectory] and not ep.fell and not ep.success
-        assert ep.measured_force_n < 1.0  # never reaches the box
+        # never grips: an arm swinging from the reference's first pose to the default may brush the box (seed 0:
+        # 2.4 N on the 8 N trajectory), far from the commanded squeeze
+        assert ep.measured_force_n < 0.5 * ep.target_force_n
         summary = ep.summary()
         assert summary["appearance"] == spec.appearance and summary["prompt"] == ep.prompt
         assert summary["prompt"] == ("Pick up the box firmly." if spec.trajectory == 0 else
