@@ -2,8 +2,10 @@
 aggregation merges them in order."""
 
 import numpy as np
+import pyarrow.parquet as pq
+import pytest
 
-from opt2vla.dataset.lerobot_writer import aggregate, load, write_episodes
+from opt2vla.dataset.lerobot_writer import aggregate, check_video_frames, load, write_episodes
 from opt2vla.robot import g1_constants as g1
 from schemas.dataset import CAMERA_KEY, CAMERA_SHAPE, FrameLayout
 
@@ -39,3 +41,16 @@ def test_shards_load_in_lerobot_and_aggregate_in_order(tmp_path):
             image = (item[CAMERA_KEY].permute(1, 2, 0).numpy() * 255).astype(np.float32)
             assert np.abs(image - frames["image"][i]).mean() < 4.0  # h264
             index += 1
+
+
+def test_a_video_shorter_than_its_episode_is_refused(tmp_path):
+    """The frame-count check that guards against the streaming encoder's dropped frames: an episode whose data
+    claims one row more than its video holds is named."""
+    root = write_episodes([(_frames(8, 1), "Pick up the box gently.")], tmp_path / "shard", "t/shard", LAYOUT)
+    check_video_frames(root)  # as written: every frame is there
+    meta = next((root / "meta" / "episodes").rglob("*.parquet"))
+    table = pq.read_table(meta)
+    pq.write_table(table.set_column(table.schema.get_field_index("length"), "length",
+                                    [[n + 1 for n in table["length"].to_pylist()]]), meta)
+    with pytest.raises(ValueError, match="episode 0 has 9 rows but 8 frames"):
+        check_video_frames(root)
