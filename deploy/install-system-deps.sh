@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Installs the system libraries the factory needs and pip cannot provide:
-# EGL/Mesa (CPU rendering through llvmpipe), OSMesa (rendering fallback) and FFmpeg (torchcodec video decoding).
+# EGL/Mesa (CPU rendering through llvmpipe), OSMesa (rendering fallback), FFmpeg (torchcodec video decoding), and
+# headless Chromium with its WebDriver (the browser tests of the Prefect UI).
 # Installs them with apt when running as root; otherwise prints the exact command and stops.
 set -euo pipefail
-packages=(ffmpeg libegl1 libegl-mesa0 libgbm1 libgl1-mesa-dri libopengl0 libosmesa6)
+packages=(ffmpeg libegl1 libegl-mesa0 libgbm1 libgl1-mesa-dri libopengl0 libosmesa6 chromium chromium-driver)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

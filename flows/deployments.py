@@ -26,7 +26,7 @@ def deployments(schedule: str | None, preset: str, store: str) -> list:
         fct_training.to_deployment(
             name="fct_training",
             parameters={"params": FctTrainingParams(preset=preset, store=store).model_dump(mode="json")},
-            description="Force-conditioned PPO controllers (MO / FC / FCT) per skill."),
+            description="Force-conditioned controllers (MO / FC / FCT) per skill, distilled from the teacher."),
         rollouts.to_deployment(
             name="rollouts", parameters={"params": RolloutParams(preset=preset, store=store).model_dump()},
             description="Rollout shards recorded by the FCT controllers (camera, proprioception, forces, MCAP)."),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from prefect import flow
+from prefect.artifacts import create_markdown_artifact
 from pydantic import BaseModel, Field
 
 from flows.release import ReleaseParams, release
@@ -10,6 +11,7 @@ from flows.to_generation import ToGenerationParams, to_generation
 from flows.vla_training import VlaTrainingParams, vla_training
 from schemas.presets import get_preset
 from schemas.skills import SKILLS
+from tasks.release import release_markdown
 from tasks.to_generation import existing_library
 
 
@@ -26,7 +28,8 @@ DEFAULT_FACTORY_PARAMS = FactoryParams()
 def factory(params: FactoryParams = DEFAULT_FACTORY_PARAMS) -> dict:
     """TO libraries -> FCT controllers -> rollout shards -> release -> VLA planners. A stage whose artifacts all
     exist is not started. (MO and FC controllers are for the force-tracking comparison: ``opt2vla stage fct``.)
-    Returns the release's version record."""
+    Its run shows the release's summary as a markdown artifact (``factory-summary``). Returns the release's version
+    record."""
     preset = get_preset(params.preset)
     cached = {s: existing_library(preset.to_generation[s], params.store) for s in SKILLS}
     missing = [s for s, ref in cached.items() if ref is None]
@@ -38,4 +41,6 @@ def factory(params: FactoryParams = DEFAULT_FACTORY_PARAMS) -> dict:
     if params.vla:
         vla_training(VlaTrainingParams(preset=params.preset, release=f"{record['name']}@{record['version']}",
                                        store=params.store))
+    create_markdown_artifact(release_markdown(record, params.store), key="factory-summary",
+                             description="the release this run published (or found unchanged)")
     return record

@@ -69,9 +69,21 @@ def build_release(config: ReleaseConfig, preset: str, seed: int, shards: dict[st
     else:
         summary = find_artifact(store, RELEASE_STAGE, digest)["summary"]
     record = publish_release(store, config.name, version or _next_version(store, config.name), digest, summary)
-    create_markdown_artifact(f"Released **{config.name}@{record['version']}** ({digest[:12]}): {summary}",
+    create_markdown_artifact(release_markdown(record, store_url),
                              key=f"release-{config.name.replace('_', '-').replace('.', '-')}")
     return record
+
+
+def release_markdown(record: dict, store_url: str) -> str:
+    """A release's summary as the Prefect UI shows it: counts, yield per skill, and how to download and load it."""
+    spec, summary = f"{record['name']}@{record['version']}", record["summary"]
+    rows = "".join(f"| {skill} | {y:.0%} |\n" for skill, y in sorted(summary.get("yield", {}).items()))
+    return (f"# Released {spec}\n\n"
+            f"{summary['episodes']} episodes, {summary['frames']} frames, task success "
+            f"{summary['success_rate']:.0%}, falls {summary['fall_rate']:.0%}, digest `{record['digest'][:12]}`.\n\n"
+            f"| skill | yield (successes / attempts) |\n|---|---|\n{rows}\n"
+            f"Download: `opt2vla dataset pull {spec} --store {store_url} --to DIR`\n\n"
+            f"Load: `LeRobotDataset('opt2vla/{record['name']}', root='DIR/lerobot')`\n")
 
 
 def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, libraries, controllers, store,

@@ -1,0 +1,145 @@
+"""The Prefect UI in a real browser (Debian's headless chromium through selenium and the system chromedriver):
+a user starts the factory from its deployment's form and reruns one stage from another's, and sees each run
+complete with its summary artifact. Screenshots of every step go to the test's temporary folder."""
+
+from __future__ import annotations
+
+import shutil
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from storage import list_artifacts, open_store
+from storage.releases import list_releases
+from tests.flows.served import serve, wait_for
+
+webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is in the test extras: make install")
+from selenium.common.exceptions import (  # noqa: E402
+    NoSuchElementException,
+    StaleElementReferenceException,
+    WebDriverException,
+)
+from selenium.webdriver.chrome.service import Service  # noqa: E402
+from selenium.webdriver.common.by import By  # noqa: E402
+from selenium.webdriver.common.keys import Keys  # noqa: E402
+
+CHROMEDRIVER = "/usr/bin/chromedriver"  # Debian's chromium-driver (deploy/install-system-deps.sh): no downloads
+RUN_TIMEOUT_S = 600
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[webdriver.Chrome]:
+    if shutil.which("chromium") is None or not Path(CHROMEDRIVER).exists():
+        pytest.skip("no chromium / chromium-driver installed (deploy/install-system-deps.sh installs them)")
+    options = webdriver.ChromeOptions()
+    for argument in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1400,1200"):
+        options.add_argument(argument)
+    try:
+        driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
+    except WebDriverException as error:
+        pytest.skip(f"headless chromium did not start: {error.msg}")
+    driver.implicitly_wait(10)
+    yield driver
+    driver.quit()
+
+
+@pytest.fixture(scope="module")
+def ui(tmp_path_factory) -> Iterator[str]:
+    """The served deployments, with defaults the forms must override (preset local, a store nobody uses)."""
+    tmp = tmp_path_factory.mktemp("served")
+    with serve(tmp, "local", tmp / "unused-store") as served:
+        yield served.ui
+
+
+def _retry(action: Callable[[], object], what: str) -> object:
+    """The UI re-renders while it loads: retry ``action`` on elements that went stale or are not there yet."""
+    def attempt() -> object:
+        try:
+            return action()
+        except (StaleElementReferenceException, NoSuchElementException, IndexError):
+            return None
+
+    return wait_for(attempt, 20, what)
+
+
+def _open_custom_run(driver: webdriver.Chrome, ui: str, deployment: str) -> str:
+    """Deployments page -> the deployment -> Run -> Custom run; returns the run name the form proposes."""
+    driver.get(f"{ui}/deployments")
+    time.sleep(1)  # the community pop-up appears on the first visit
+    for button in driver.find_elements(By.XPATH, "//button[normalize-space()='Skip']"):
+        button.click()
+    driver.find_element(By.LINK_TEXT, deployment).click()
+    driver.find_element(By.XPATH, "//button[normalize-space()='Run']").click()
+    driver.find_element(By.LINK_TEXT, "Custom run").click()
+    return _retry(lambda: driver.find_element(By.XPATH, "//input[@type='text']").get_attribute("value"),
+                  "the run form")
+
+
+def _fill(driver: webdriver.Chrome, label: str, value: str) -> None:
+    box = driver.find_element(By.XPATH, f"//*[normalize-space(text())='{label} (Optional)']/following::textarea[1]")
+    box.send_keys(Keys.CONTROL, "a")
+    box.send_keys(Keys.DELETE)
+    box.send_keys(value)
+
+
+def _submit_and_wait(driver: webdriver.Chrome, run_name: str, shots: Path, prefix: str) -> None:
+    driver.save_screenshot(str(shots / f"{prefix}-1-form.png"))
+    driver.find_element(By.XPATH, "//button[normalize-space()='Submit']").click()
+    link = _retry(lambda: driver.find_element(By.LINK_TEXT, run_name).get_attribute("href"), "the new run's link")
+    driver.get(link)
+
+    def finished() -> str | None:
+        driver.refresh()
+        state = _retry(lambda: driver.find_element(By.CSS_SELECTOR, ".state-badge").text, "the run's state")
+        return state if state in ("Completed", "Failed", "Crashed", "Cancelled") else None
+
+    state = wait_for(finished, RUN_TIMEOUT_S, f"run {run_name} to finish")
+    driver.save_screenshot(str(shots / f"{prefix}-2-finished.png"))
+    assert state == "Completed"
+
+
+def _leaf(text: str) -> str:
+    """XPath of the innermost element showing exactly ``text``."""
+    return f"//*[normalize-space()='{text}' and not(*[normalize-space()='{text}'])]"
+
+
+def _open_artifact(driver: webdriver.Chrome, key: str) -> str:
+    """The run's Artifacts tab -> the artifact ``key``; returns the page's text (the rendered markdown)."""
+    _retry(lambda: driver.find_element(By.XPATH, _leaf("Artifacts")).click() or True, "the Artifacts tab")
+    _retry(lambda: driver.find_element(By.XPATH, _leaf(key)).click() or True, f"the artifact {key}")
+
+    def rendered() -> str | None:
+        text = driver.find_element(By.TAG_NAME, "body").text
+        return text if "Show raw data" in text else None
+
+    return _retry(rendered, f"artifact {key} rendered")
+
+
+def test_factory_started_from_the_deployment_form_completes_and_shows_its_summary(browser, ui, tmp_path):
+    store = tmp_path / "store"
+    run_name = _open_custom_run(browser, ui, "factory")
+    _fill(browser, "Preset", "smoke")
+    _fill(browser, "Store", str(store))
+    _submit_and_wait(browser, run_name, tmp_path, "factory")
+    text = _open_artifact(browser, "factory-summary")
+    assert "Released g1-force-smoke@v1" in text and "6 episodes" in text
+    assert "opt2vla dataset pull g1-force-smoke@v1" in text
+    browser.save_screenshot(str(tmp_path / "factory-3-artifacts.png"))
+    [record] = list_releases(open_store(str(store)))
+    assert record["name"] == "g1-force-smoke" and record["summary"]["episodes"] == 6
+
+
+def test_one_stage_rerun_from_its_form_runs_only_that_skill(browser, ui, tmp_path):
+    store = tmp_path / "store"
+    run_name = _open_custom_run(browser, ui, "to_generation")
+    for skill in ("shelf_push", "box_pickup"):  # keep wipe: remove the other items of the skills list
+        _retry(lambda s=skill: [t for t in browser.find_elements(By.TAG_NAME, "textarea")
+                                if t.get_attribute("value") == s][0]
+               .find_element(By.XPATH, "./following::button[1]").click() or True, f"the {skill} item")
+    _fill(browser, "Preset", "smoke")
+    _fill(browser, "Store", str(store))
+    _submit_and_wait(browser, run_name, tmp_path, "to_generation")
+    assert "wipe" in _open_artifact(browser, "to-library-wipe")
+    assert [m["summary"]["skill"] for m in list_artifacts(open_store(str(store)), "to_generation")] == ["wipe"]
