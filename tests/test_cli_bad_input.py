@@ -78,6 +78,11 @@ def test_a_bad_release_version_fails_before_the_stage(tmp_path):
     assert elapsed < EXPENSIVE_S
 
 
+def test_a_bad_cron_schedule_is_refused_before_the_server_starts(tmp_path):
+    refused("serve", "--schedule", "every monday", "--store", str(tmp_path / "store"), cwd=tmp_path,
+            expected="--schedule 'every monday' is not a cron string")
+
+
 def test_scene_render_into_a_regular_file_is_refused(tmp_path, regular_file):
     refused("scene", "render", "wipe", "--out", str(regular_file / "x.png"), cwd=tmp_path,
             expected="is not a folder")

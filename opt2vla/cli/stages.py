@@ -25,6 +25,7 @@ from opt2vla.cli.common import (
     run_flow,
     stage_app,
 )
+from schemas.errors import ConfigError
 
 
 @app.command("factory")
@@ -181,7 +182,23 @@ def serve(
     from flows.server import prefect_server
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    cron = _checked_schedule(schedule)
     url = open_checked_store(store, None, write=True).url
     with prefect_server(PREFECT_HOME, port=port, host=host) as api:
         console.print(f"Prefect UI: {api.removesuffix('/api')}   (Ctrl-C stops the server)")
-        serve_all(None if schedule == "off" else schedule, preset, url)
+        serve_all(cron, preset, url)
+
+
+def _checked_schedule(schedule: str) -> str | None:
+    """The cron string (None for 'off'), refused in one line before the server starts if Prefect cannot read it."""
+    if schedule == "off":
+        return None
+    from prefect.client.schemas.schedules import CronSchedule
+    from pydantic import ValidationError
+
+    try:
+        CronSchedule(cron=schedule)
+    except ValidationError:
+        raise ConfigError(f"--schedule {schedule!r} is not a cron string (five fields: minute hour day-of-month "
+                          "month day-of-week, e.g. '0 3 * * 1'), nor 'off'") from None
+    return schedule
