@@ -12,7 +12,7 @@ from schemas.errors import ConfigError
 from storage.errors import StorageError
 
 __all__ = ["app", "main"]
-COMMAND_GROUPS = ("stages", "scene", "datasets", "evaluate", "artifacts", "bench")
+COMMAND_GROUPS = ("stages", "scene", "datasets", "evaluate", "artifacts", "report", "bench")
 """Imported in this order, they register their commands in the order ``--help`` lists them."""
 for _group in COMMAND_GROUPS:
     importlib.import_module(f"opt2vla.cli.{_group}")

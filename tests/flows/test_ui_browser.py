@@ -1,10 +1,13 @@
 """The Prefect UI in a real browser (Debian's headless chromium through selenium and the system chromedriver):
 a user starts the factory from its deployment's form and reruns one stage from another's, and sees each run
-complete with its summary artifact. Screenshots of every step go to the test's temporary folder."""
+complete with its summary artifact; the store's HTML report opens in the same browser. Screenshots of every step
+go to the test's temporary folder."""
 
 from __future__ import annotations
 
 import shutil
+import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -36,6 +39,7 @@ def browser() -> Iterator[webdriver.Chrome]:
     options = webdriver.ChromeOptions()
     for argument in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--window-size=1400,1200"):
         options.add_argument(argument)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})  # the pages' console, read by the tests
     try:
         driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
     except WebDriverException as error:
@@ -117,18 +121,46 @@ def _open_artifact(driver: webdriver.Chrome, key: str) -> str:
     return _retry(rendered, f"artifact {key} rendered")
 
 
-def test_factory_started_from_the_deployment_form_completes_and_shows_its_summary(browser, ui, tmp_path):
-    store = tmp_path / "store"
+@pytest.fixture(scope="module")
+def factory_from_form(browser, ui, tmp_path_factory) -> tuple[Path, str]:
+    """The factory started from its deployment form (preset smoke, a new store) until its run completes; returns
+    the store and the text of the run's summary artifact as the UI shows it."""
+    shots = tmp_path_factory.mktemp("factory")
+    store = shots / "store"
     run_name = _open_custom_run(browser, ui, "factory")
     _fill(browser, "Preset", "smoke")
     _fill(browser, "Store", str(store))
-    _submit_and_wait(browser, run_name, tmp_path, "factory")
+    _submit_and_wait(browser, run_name, shots, "factory")
     text = _open_artifact(browser, "factory-summary")
+    browser.save_screenshot(str(shots / "factory-3-artifacts.png"))
+    return store, text
+
+
+def test_factory_started_from_the_deployment_form_completes_and_shows_its_summary(factory_from_form):
+    store, text = factory_from_form
     assert "Released g1-force-smoke@v1" in text and "6 episodes" in text
     assert "opt2vla dataset pull g1-force-smoke@v1" in text
-    browser.save_screenshot(str(tmp_path / "factory-3-artifacts.png"))
     [record] = list_releases(open_store(str(store)))
     assert record["name"] == "g1-force-smoke" and record["summary"]["episodes"] == 6
+
+
+def test_the_stores_report_opens_in_the_browser_without_errors(browser, factory_from_form, tmp_path):
+    store, _ = factory_from_form
+    done = subprocess.run([sys.executable, "-m", "opt2vla.cli", "report", "--store", str(store), "--out",
+                           str(tmp_path / "report")], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    browser.get((tmp_path / "report" / "index.html").as_uri())
+    browser.get_log("browser")  # drop what earlier pages logged
+    browser.refresh()
+    text = browser.find_element(By.TAG_NAME, "body").text
+    for heading in ("TO reference libraries (3)", "Force-tracking controllers (3)", "Dataset releases (1)",
+                    "VLA planners (2)", "g1-force-smoke@v1"):
+        assert heading in text
+    broken = browser.execute_script(
+        "return Array.from(document.images).filter(i => !i.complete || i.naturalWidth === 0).map(i => i.src)")
+    assert broken == [] and len(browser.find_elements(By.TAG_NAME, "img")) >= 3 + 3 + 1 + 2
+    assert [e for e in browser.get_log("browser") if e["level"] == "SEVERE"] == []
+    browser.save_screenshot(str(tmp_path / "report.png"))
 
 
 def test_one_stage_rerun_from_its_form_runs_only_that_skill(browser, ui, tmp_path):
