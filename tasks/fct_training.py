@@ -8,6 +8,7 @@ from pathlib import Path
 
 import onnx
 from prefect import task
+from prefect.cache_policies import NO_CACHE
 
 from opt2vla.control.training import train_controller
 from opt2vla.provenance import FCT_TRAINING_PACKAGES, code_version
@@ -40,12 +41,7 @@ def embed_onnx_weights(path: Path) -> None:
     onnx.save_model(onnx.load(str(path)), str(path), save_as_external_data=False)
 
 
-def _cache_key(context, parameters: dict) -> str:
-    p = parameters
-    return f"{STAGE}/{controller_digest(p['skill'], p['variant'], p['settings'], p['library'])}@{p['store_url']}"
-
-
-@task(name="train-fct-controller", cache_key_fn=_cache_key, persist_result=True,
+@task(name="train-fct-controller", cache_policy=NO_CACHE, persist_result=False,
       task_run_name="train {skill} {variant}")
 def train_fct_controller(skill: str, variant: Variant, settings: PPOSettings, library: ArtifactRef,
                          store_url: str, seed: int) -> ArtifactRef:

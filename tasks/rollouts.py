@@ -11,6 +11,7 @@ from pathlib import Path
 
 import torch
 from prefect import task
+from prefect.cache_policies import NO_CACHE
 
 from opt2vla.control.rollout import policy_actor, teacher_actor
 from opt2vla.provenance import ROLLOUT_PACKAGES, code_version
@@ -49,12 +50,7 @@ def existing_shard(skill: str, shard: int, specs: list[EpisodeSpec], config: Rol
                                                      summary=manifest["summary"])
 
 
-def _cache_key(context, p: dict) -> str:
-    digest = shard_digest(p["skill"], p["shard"], p["specs"], p["config"], p["library"], p["controller"])
-    return f"{STAGE}/{digest}@{p['store_url']}"
-
-
-@task(name="record-rollout-shard", cache_key_fn=_cache_key, persist_result=True,
+@task(name="record-rollout-shard", cache_policy=NO_CACHE, persist_result=False,
       task_run_name="record {skill} shard {shard}")
 def record_rollout_shard(skill: str, shard: int, specs: list[EpisodeSpec], config: RolloutConfig,
                          library: ArtifactRef, controller: ArtifactRef, store_url: str) -> ArtifactRef:

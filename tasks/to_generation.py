@@ -50,11 +50,7 @@ def solve_trajectory_group(cases: list[Case], solver: TrajOptConfig) -> list[tup
     return solve_group(cases, solver)
 
 
-def _library_cache_key(context, parameters: dict) -> str:
-    return f"{STAGE}/{library_digest(parameters['config'])}@{parameters['store_url']}"
-
-
-@task(name="publish-reference-library", cache_key_fn=_library_cache_key, persist_result=True,
+@task(name="publish-reference-library", cache_policy=NO_CACHE, persist_result=False,
       task_run_name="publish {config.skill}")
 def publish_reference_library(config: ToGenerationConfig, groups: list[list[tuple[Case, Trajectory]]],
                               store_url: str, seed: int) -> ArtifactRef:

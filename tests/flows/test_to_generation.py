@@ -5,6 +5,7 @@ has pointed the environment at the test server.
 """
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -54,6 +55,19 @@ def test_unchanged_rerun_executes_nothing_and_a_changed_grid_reruns_only_its_ski
     assert _task_runs(third.state_details.flow_run_id) == 2  # one wipe group, one publish
     for manifest in list_artifacts(open_store(store)):
         assert verify_artifact(open_store(store), manifest["stage"], manifest["digest"]) == []
+
+
+def test_a_deleted_store_is_rebuilt_whatever_prefect_remembers(prefect_api, tmp_path):
+    """The store is the one cache: with the store gone and Prefect's records kept, the rerun recomputes the
+    artifact (a task result cache keyed on the digest returned a reference to the deleted artifact)."""
+    from flows.to_generation import ToGenerationParams, to_generation
+
+    store = tmp_path / "store"
+    params = ToGenerationParams(preset="smoke", skills=["box_pickup"], store=str(store))
+    ref = to_generation(params)["box_pickup"]
+    shutil.rmtree(store)
+    assert to_generation(params)["box_pickup"].digest == ref.digest
+    assert verify_artifact(open_store(str(store)), "to_generation", ref.digest) == []
 
 
 def test_a_killed_stage_leaves_no_partial_artifact_and_the_rerun_completes(prefect_api, tmp_path):
