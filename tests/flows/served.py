@@ -32,13 +32,13 @@ class Served:
             return json.load(response)
 
 
-def wait_for(predicate: Callable[[], object], timeout_s: float, what: str) -> object:
-    """Poll ``predicate`` every half second until it returns something truthy; return that."""
+def wait_for(predicate: Callable[[], object], timeout_s: float, what: str, poll_s: float = 0.5) -> object:
+    """Poll ``predicate`` every ``poll_s`` until it returns something truthy; return that."""
     deadline = time.monotonic() + timeout_s
     while not (value := predicate()):
         if time.monotonic() > deadline:
             raise TimeoutError(f"timed out waiting for {what}")
-        time.sleep(0.5)
+        time.sleep(poll_s)
     return value
 
 

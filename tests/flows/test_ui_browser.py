@@ -99,7 +99,7 @@ def _submit_and_wait(driver: webdriver.Chrome, run_name: str, shots: Path, prefi
         state = _retry(lambda: driver.find_element(By.CSS_SELECTOR, ".state-badge").text, "the run's state")
         return state if state in ("Completed", "Failed", "Crashed", "Cancelled") else None
 
-    state = wait_for(finished, RUN_TIMEOUT_S, f"run {run_name} to finish")
+    state = wait_for(finished, RUN_TIMEOUT_S, f"run {run_name} to finish", poll_s=5.0)  # a reload costs CPU
     driver.save_screenshot(str(shots / f"{prefix}-2-finished.png"))
     assert state == "Completed"
 
