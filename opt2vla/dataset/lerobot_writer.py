@@ -58,6 +58,8 @@ def check_video_frames(root: Path) -> None:
     """Raise ValueError naming the first episode whose video holds another number of frames than its data rows."""
     from lerobot.datasets.utils import load_episodes, load_info
 
+    if not any((root / "meta" / "episodes").rglob("*.parquet")):
+        return  # no episode was saved (a shard whose every slot failed)
     info = load_info(root)
     for ep in load_episodes(root):
         for key in (k for k, f in info["features"].items() if f["dtype"] == "video"):
