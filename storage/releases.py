@@ -65,6 +65,13 @@ def publish_release(store: ObjectStore, name: str, version: str, digest: str, su
     return record
 
 
+def download_and_load(record: dict, store_url: str) -> tuple[str, str]:
+    """The command that downloads a published release and the line that loads it in LeRobot (``DIR``: the folder
+    it is pulled into), as the CLI and the Prefect UI show them."""
+    return (f"opt2vla dataset pull {record['name']}@{record['version']} --store {store_url} --to DIR",
+            f"LeRobotDataset('opt2vla/{record['name']}', root='DIR/lerobot')")
+
+
 def list_releases(store: ObjectStore, name: str | None = None) -> list[dict]:
     """Every version record (of one dataset, or all), oldest first, with ``latest`` marked."""
     records = []

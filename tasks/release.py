@@ -24,7 +24,7 @@ from opt2vla.rollouts.shard import LAYOUT, mcap_name
 from schemas.artifacts import ArtifactRef
 from schemas.dataset import ReleaseConfig
 from storage import artifact_digest, fetch_artifact, find_artifact, open_store, write_artifact
-from storage.releases import RELEASE_STAGE, list_releases, publish_release
+from storage.releases import RELEASE_STAGE, download_and_load, list_releases, publish_release
 from tasks.quiet import quiet_media_and_progress
 
 CONTROLLER_FILES = ("policy.pt", "policy.onnx", "checkpoint.pt")
@@ -77,13 +77,13 @@ def build_release(config: ReleaseConfig, preset: str, seed: int, shards: dict[st
 def release_markdown(record: dict, store_url: str) -> str:
     """A release's summary as the Prefect UI shows it: counts, yield per skill, and how to download and load it."""
     spec, summary = f"{record['name']}@{record['version']}", record["summary"]
+    download, load = download_and_load(record, store_url)
     rows = "".join(f"| {skill} | {y:.0%} |\n" for skill, y in sorted(summary.get("yield", {}).items()))
     return (f"# Released {spec}\n\n"
             f"{summary['episodes']} episodes, {summary['frames']} frames, task success "
             f"{summary['success_rate']:.0%}, falls {summary['fall_rate']:.0%}, digest `{record['digest'][:12]}`.\n\n"
             f"| skill | yield (successes / attempts) |\n|---|---|\n{rows}\n"
-            f"Download: `opt2vla dataset pull {spec} --store {store_url} --to DIR`\n\n"
-            f"Load: `LeRobotDataset('opt2vla/{record['name']}', root='DIR/lerobot')`\n")
+            f"Download: `{download}`\n\nLoad: `{load}`\n")
 
 
 def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, libraries, controllers, store,

@@ -52,10 +52,12 @@ def factory(
 
 
 def _print_release(record: dict, store: str) -> None:
+    from storage.releases import download_and_load
+
     spec = f"{record['name']}@{record['version']}"
     console.print(f"release {spec} ({record['digest'][:12]}): {record['summary']}")
-    console.print(f"download: opt2vla dataset pull {spec} --store {store} --to DIR\n"
-                  f"load:     LeRobotDataset('opt2vla/{record['name']}', root='DIR/lerobot')")
+    download, load = download_and_load(record, store)
+    console.print(f"download: {download}\nload:     {load}")
 
 
 @stage_app.command("to")
