@@ -9,6 +9,7 @@ from pydantic import BaseModel, Field
 from flows.release import ReleaseParams, release
 from flows.to_generation import ToGenerationParams, to_generation
 from flows.vla_training import VlaTrainingParams, vla_training
+from opt2vla import progress
 from schemas.presets import get_preset
 from schemas.skills import SKILLS
 from tasks.release import release_markdown
@@ -36,7 +37,7 @@ def factory(params: FactoryParams = DEFAULT_FACTORY_PARAMS) -> dict:
     if missing:
         to_generation(ToGenerationParams(preset=params.preset, skills=missing, store=params.store))
     else:
-        print("to_generation: every reference library is cached")
+        progress.step("to_generation: every reference library is cached")
     record = release(ReleaseParams(preset=params.preset, store=params.store))
     if params.vla:
         vla_training(VlaTrainingParams(preset=params.preset, release=f"{record['name']}@{record['version']}",

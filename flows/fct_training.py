@@ -8,6 +8,7 @@ from prefect import flow
 from pydantic import BaseModel, Field
 
 from flows.to_generation import ToGenerationParams, to_generation
+from opt2vla import progress
 from schemas.artifacts import ArtifactRef
 from schemas.control import Variant
 from schemas.presets import get_preset
@@ -47,5 +48,5 @@ def fct_training(params: FctTrainingParams = DEFAULT_FCT_PARAMS) -> dict[str, Ar
                 ref = train_fct_controller(skill, variant, preset.fct_training, libraries[skill], params.store,
                                            preset.seed)
             controllers[key] = ref
-            print(f"{key}: controller {ref.digest[:12]} {ref.summary}")
+            progress.step(f"{key}: controller {ref.digest[:12]} {ref.summary}")
     return controllers

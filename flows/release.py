@@ -6,6 +6,7 @@ from prefect import flow
 from pydantic import BaseModel, Field
 
 from flows.rollouts import RolloutParams, rollouts
+from opt2vla import progress
 from schemas.control import Variant
 from schemas.presets import get_preset
 from schemas.skills import SKILLS
@@ -34,5 +35,5 @@ def release(params: ReleaseParams = DEFAULT_RELEASE_PARAMS) -> dict:
                    for s in params.skills}
     record = build_release(preset.release, params.preset, preset.seed, shards, libraries, controllers,
                            params.store, params.version)
-    print(f"released {record['name']}@{record['version']}: {record['summary']}")
+    progress.step(f"released {record['name']}@{record['version']}: {record['summary']}")
     return record

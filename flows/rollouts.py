@@ -13,7 +13,8 @@ from prefect.task_runners import ProcessPoolTaskRunner
 from pydantic import BaseModel, Field
 
 from flows.fct_training import FctTrainingParams, fct_training
-from flows.to_generation import wait_with_progress
+from flows.progress import wait_with_progress
+from opt2vla import progress
 from opt2vla.rollouts.plan import plan_episodes, shards_of
 from schemas.artifacts import ArtifactRef
 from schemas.control import Variant
@@ -60,6 +61,6 @@ def rollouts(params: RolloutParams = DEFAULT_ROLLOUT_PARAMS) -> dict[str, list[A
                                                   params.store)
                 pending.append(ref)
             refs[skill].append(ref)
-    print(f"rollouts: {sum(map(len, refs.values())) - len(pending)} shards cached, {len(pending)} to record")
+    progress.step(f"rollouts: {sum(map(len, refs.values())) - len(pending)} shards cached, {len(pending)} to record")
     wait_with_progress(pending, key="rollouts-progress", what="rollout shards recorded")
     return {skill: [r if isinstance(r, ArtifactRef) else r.result() for r in shards] for skill, shards in refs.items()}

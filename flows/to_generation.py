@@ -9,11 +9,11 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from prefect import flow, unmapped
-from prefect.artifacts import create_progress_artifact, update_progress_artifact
-from prefect.futures import as_completed
 from prefect.task_runners import ProcessPoolTaskRunner
 from pydantic import BaseModel, Field
 
+from flows.progress import wait_with_progress
+from opt2vla import progress
 from schemas.artifacts import ArtifactRef
 from schemas.presets import get_preset
 from schemas.skills import SKILLS
@@ -42,7 +42,7 @@ def to_generation(params: ToGenerationParams = DEFAULT_TO_PARAMS) -> dict[str, A
         config = preset.to_generation[skill]
         existing = existing_library(config, params.store)
         if existing is not None:
-            print(f"{skill}: cached reference library {existing.digest[:12]}")
+            progress.step(f"{skill}: cached reference library {existing.digest[:12]}")
             refs[skill] = existing
             continue
         groups = groups_of(config)
@@ -51,16 +51,5 @@ def to_generation(params: ToGenerationParams = DEFAULT_TO_PARAMS) -> dict[str, A
                         what="trajectory groups solved")
     for skill, (config, futures) in pending.items():
         refs[skill] = publish_reference_library(config, [f.result() for f in futures], params.store, preset.seed)
-        print(f"{skill}: published reference library {refs[skill].digest[:12]} {refs[skill].summary}")
+        progress.step(f"{skill}: published reference library {refs[skill].digest[:12]} {refs[skill].summary}")
     return refs
-
-
-def wait_with_progress(futures: list, key: str, what: str) -> None:
-    """A progress bar in the UI (and a log line per finished task) while mapped tasks run."""
-    if not futures:
-        return
-    progress = create_progress_artifact(0.0, key=key, description=what)
-    for done, future in enumerate(as_completed(futures), start=1):
-        future.wait()
-        update_progress_artifact(progress, 100.0 * done / len(futures))
-        print(f"{done}/{len(futures)} {what}")

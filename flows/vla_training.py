@@ -7,6 +7,7 @@ import os
 from prefect import flow
 from pydantic import BaseModel, Field
 
+from opt2vla import progress
 from schemas.artifacts import ArtifactRef
 from schemas.presets import get_preset
 from schemas.vla import variant_spec
@@ -40,5 +41,5 @@ def vla_training(params: VlaTrainingParams = DEFAULT_VLA_PARAMS) -> dict[str, Ar
     refs = {"features": features}
     for variant in variants:
         refs[variant] = train_vla(variant, preset.vla, release, features, params.store)
-        print(f"{variant}: {refs[variant].digest[:12]} {refs[variant].summary}")
+        progress.step(f"{variant}: {refs[variant].digest[:12]} {refs[variant].summary}")
     return refs

@@ -12,6 +12,7 @@ from pathlib import Path
 from prefect import get_run_logger, task
 from prefect.artifacts import create_markdown_artifact
 
+from opt2vla import progress
 from opt2vla.dataset.card import FORCE_PLOT, dataset_card, plot_force_by_band
 from opt2vla.dataset.gr00t_export import export_v21, validate_v21_export
 from opt2vla.dataset.lerobot_writer import aggregate
@@ -92,8 +93,12 @@ def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, lib
     repo_id = f"opt2vla/{config.name}"
     roots, episodes = [], []
     attempts: dict[str, list[dict]] = {}
+    steps = progress.bar(f"release {config.name} progress",
+                         f"release {config.name}: shards gathered, merged, exported, validated",
+                         sum(map(len, shards.values())) + 3)
     for skill, refs in shards.items():
         for i, ref in enumerate(refs):
+            steps.advance()
             folder = fetch_artifact(store, "rollouts", ref.digest, tmp / "shards" / f"{skill}-{i}")
             attempts.setdefault(skill, []).extend(json.loads((folder / "attempts.json").read_text()))
             released = json.loads((folder / "episodes.json").read_text())
@@ -109,8 +114,11 @@ def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, lib
         raise ValueError(f"no successful episode to release: every planned episode ran out of attempts "
                          f"(yield per skill: {release_quality(attempts)['skills']})")
     aggregate(roots, [f"opt2vla/shard-{k}" for k in range(len(roots))], out / "lerobot", repo_id)
+    steps.advance()
     export_v21(out / "lerobot", out / "gr00t", LAYOUT.modality(), repo_id)
+    steps.advance()
     validation = validate_v21_export(out / "gr00t", out / "lerobot", repo_id, tmp / "validation")
+    steps.advance()
     (out / "meta").mkdir()
     (out / "meta" / "episodes.jsonl").write_text("".join(json.dumps(e) + "\n" for e in episodes))
     quality = release_quality(attempts)

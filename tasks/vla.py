@@ -9,6 +9,7 @@ from pathlib import Path
 
 from prefect import task
 
+from opt2vla import progress
 from opt2vla.provenance import VLA_FEATURES_PACKAGES, VLA_TRAINING_PACKAGES, code_version
 from opt2vla.vla.features import decode_frames, load_features
 from schemas.artifacts import ArtifactRef
@@ -48,7 +49,7 @@ def existing(stage: str, digest: str, store_url: str, announce: str | None = Non
     """The stored artifact, if any; with ``announce``, a found one is reported as a cache hit of that name."""
     manifest = find_artifact(open_store(store_url), stage, digest)
     if manifest is not None and announce:
-        print(f"{stage}: cache hit {digest[:12]} for {announce}")
+        progress.step(f"{stage}: cache hit {digest[:12]} for {announce}")
     return None if manifest is None else _ref(stage, manifest, store_url)
 
 

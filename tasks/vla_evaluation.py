@@ -10,8 +10,8 @@ from functools import partial
 from pathlib import Path
 
 import torch
-from rich.progress import track
 
+from opt2vla import progress
 from opt2vla.control.rollout import policy_actor, teacher_actor
 from opt2vla.dataset.mcap_log import write_episode_mcap
 from opt2vla.evaluation.closed_loop import INITIALIZATION_S, run_closed_loop
@@ -129,7 +129,7 @@ def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, var
             rows = {"oracle": (student, None), "oracle_teacher": (teacher_actor, None)} | {
                 v: (student, planners[v].predict_action_chunk) for v in variants}
             batches = [(row, band, eps) for row in rows for band, eps in scene_set(skill, library, scenes).items()]
-            for row, band, episodes in track(batches, description=f"closed loop {skill}"):
+            for row, band, episodes in progress.track(batches, description=f"closed loop {skill}"):
                 run = partial(_score_batch, skill, library, *rows[row], episodes, mcap_dir, f"{row}_{skill}_{band}")
                 key = {"row": row, "planner": digests["vla_training"].get(row), "skill": skill, "band": band,
                        "controller": controller_ref.digest, "library": library_ref.digest,

@@ -70,19 +70,34 @@ console = Console(stderr=True, soft_wrap=True)
 
 DEBUG_ENV = "OPT2VLA_DEBUG"
 """Set to 1 (or pass ``--debug``) to see the full traceback of an error instead of its one line."""
+VERBOSE_ENV = "OPT2VLA_VERBOSE"
+"""Set to 1 (or pass ``--verbose``) to see every Prefect log line of a flow run on the console."""
 
 
 @app.callback()
 def _global_options(
     debug: Annotated[bool, typer.Option("--debug", help=f"show the full traceback of an error (or {DEBUG_ENV}=1)")]
     = False,
+    verbose: Annotated[bool, typer.Option("--verbose", help=(
+        f"print every log line of a flow run on the console (or {VERBOSE_ENV}=1); by default the console shows "
+        "progress bars and one line per finished step, and the full logs are in the Prefect UI"))] = False,
 ) -> None:
     if debug:
         os.environ[DEBUG_ENV] = "1"  # read by main(), and inherited by the flows' worker processes
+    if verbose:
+        os.environ[VERBOSE_ENV] = "1"
+
+
+def _flag(name: str) -> bool:
+    return os.environ.get(name, "").strip().lower() in ("1", "true", "yes", "on")
 
 
 def debugging() -> bool:
-    return os.environ.get(DEBUG_ENV, "").strip().lower() in ("1", "true", "yes", "on")
+    return _flag(DEBUG_ENV)
+
+
+def verbose() -> bool:
+    return _flag(VERBOSE_ENV) or debugging()
 
 
 def print_result(result: dict, as_json: bool, title: str) -> None:
@@ -149,10 +164,11 @@ def traceback_free_formatter(**kwargs):
     return TracebackFree(**kwargs)
 
 
-def _quiet_prefect_tracebacks() -> None:
+def _quiet_prefect_console() -> None:
     """Unless debugging (or the user has a logging config), give Prefect, before it is imported here and in the
     worker processes that inherit the environment, a copy of its logging config whose console formatter is
-    `traceback_free_formatter`."""
+    `traceback_free_formatter` and, unless verbose, whose console handler shows warnings and errors only (the run
+    logs still get everything: the API handler is separate)."""
     import importlib.util
 
     if debugging() or "PREFECT_LOGGING_SETTINGS_PATH" in os.environ:
@@ -165,17 +181,24 @@ def _quiet_prefect_tracebacks() -> None:
         return  # another Prefect layout: keep its logging as it is
     PREFECT_HOME.mkdir(parents=True, exist_ok=True)
     path = PREFECT_HOME / "logging.yml"
-    path.write_text(text.replace(original, "(): opt2vla.cli.common.traceback_free_formatter"))
+    text = text.replace(original, "(): opt2vla.cli.common.traceback_free_formatter")
+    console_level = "  console:\n    level: 0\n"
+    if not verbose() and console_level in text:
+        text = text.replace(console_level, "  console:\n    level: WARNING\n")
+    path.write_text(text)
     os.environ["PREFECT_LOGGING_SETTINGS_PATH"] = str(path.absolute())
 
 
 def run_flow(call):
     """Run a flow against a Prefect server (the user's PREFECT_API_URL, or a local one started for the run)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    _quiet_prefect_tracebacks()
-    from flows.server import prefect_server
+    _quiet_prefect_console()
+    from contextlib import nullcontext
 
-    with prefect_server(PREFECT_HOME):
+    from flows.server import prefect_server
+    from opt2vla.cli.progress import ConsoleProgress
+
+    with prefect_server(PREFECT_HOME), nullcontext() if verbose() else ConsoleProgress(console):
         return call()
 
 

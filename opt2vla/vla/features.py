@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from rich.progress import track
 
+from opt2vla import progress
 from opt2vla.vla.encoders import VISION_DIM, TextEncoder, VisionEncoder
 from schemas.dataset import CAMERA_KEY
 from schemas.vla import VlaModelConfig
@@ -62,7 +62,7 @@ def _decoded_batches(root: Path) -> Iterator[tuple[int, torch.Tensor]]:
     from torchcodec.decoders import VideoDecoder
 
     decoders: dict[Path, VideoDecoder] = {}
-    for video, first, length, start in track(episode_frames(root), description="decoding frames"):
+    for video, first, length, start in progress.track(episode_frames(root), description="decoding frames"):
         decoder = decoders.setdefault(video, VideoDecoder(str(video)))
         for offset in range(0, length, BATCH):
             n = min(BATCH, length - offset)

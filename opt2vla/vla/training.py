@@ -20,8 +20,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
-from rich.progress import track  # noqa: E402
 
+from opt2vla import progress  # noqa: E402
 from opt2vla.evaluation.protocol import in_prompt_band  # noqa: E402
 from opt2vla.skills.success import CONTACT_THRESHOLD_N, EVALUATED_HANDS  # noqa: E402
 from opt2vla.vla.features import ReleaseFeatures  # noqa: E402
@@ -148,7 +148,7 @@ def train_variant(table: ReleaseTable, features: ReleaseFeatures, variant: str, 
     curves: dict[str, list[float]] = {"step": [], "flow_loss": [], "aux_loss": [], "validation_step": [],
                                       "validation_flow_loss": [], "validation_ee_error_cm": [],
                                       "validation_force_mae_n": []}
-    for step in track(range(1, config.steps + 1), description=f"VLA {variant}"):
+    for step in progress.track(range(1, config.steps + 1), description=f"VLA {variant}"):
         rows = train_rows[rng.integers(0, len(train_rows), config.batch_size)]
         loss, info = policy(batch_of(rows))
         optimizer.zero_grad()

@@ -1,0 +1,87 @@
+"""Progress of long work and the lines of finished steps, told to whoever listens.
+
+The library reports (``Bar.advance``, ``step``) without knowing who shows it: the flows turn bars into Prefect
+progress artifacts (the UI, ``flows/progress.py``), and the command line, when it runs a flow in its own process,
+draws rich bars and prints the step lines on its console (``opt2vla/cli/progress.py``). With no listener a bar is a
+counter and a step is a ``print`` (which a flow's ``log_prints`` sends to its run log).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, Sized
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import TypeVar
+
+T = TypeVar("T")
+
+
+@dataclass(eq=False)  # hashed by identity: listeners key their displays on the bar
+class Bar:
+    """``done`` of ``total`` units of one piece of work; ``key`` names it (one bar per key and run)."""
+
+    key: str
+    description: str
+    total: int
+    done: int = 0
+
+    def advance(self, n: int = 1) -> None:
+        self.done = min(self.done + n, self.total)
+        for listener in list(_LISTENERS):
+            listener.update(self)
+
+
+class Listener:
+    """Shows bars and step lines; subclasses override what they show."""
+
+    def update(self, bar: Bar) -> None:
+        """``bar`` was created (``done == 0``) or advanced."""
+
+    def step(self, line: str) -> None:
+        """A finished step."""
+
+
+_LISTENERS: list[Listener] = []
+
+
+def register(listener: Listener) -> None:
+    """``listener`` gets every bar and step reported in this process from now on."""
+    if listener not in _LISTENERS:
+        _LISTENERS.append(listener)
+
+
+@contextmanager
+def listening(listener: Listener) -> Iterator[Listener]:
+    """``listener`` gets every bar and step reported in this process while the block runs (pool worker processes
+    report nothing: the flows count their finished tasks)."""
+    _LISTENERS.append(listener)
+    try:
+        yield listener
+    finally:
+        _LISTENERS.remove(listener)
+
+
+def bar(key: str, description: str, total: int) -> Bar:
+    """A new bar at 0 of ``total``, announced to the listeners (``key``: any name; the UI makes it an artifact key)."""
+    new = Bar(key, description, total)
+    for listener in list(_LISTENERS):
+        listener.update(new)
+    return new
+
+
+def track(items: Iterable[T], description: str, total: int | None = None) -> Iterator[T]:
+    """Yield ``items`` with a bar that ticks once per item (rich's ``track``, told to the listeners)."""
+    if total is None and not isinstance(items, Sized):
+        items = list(items)
+    counter = bar(description, description, len(items) if total is None else total)
+    for item in items:
+        yield item
+        counter.advance()
+
+
+def step(line: str) -> None:
+    """One line for a finished step: printed (a flow's ``log_prints`` puts it in the run log, for the UI) and told to
+    the listeners (the command line shows it on a console where Prefect's own log lines are off)."""
+    print(line, flush=True)
+    for listener in list(_LISTENERS):
+        listener.step(line)

@@ -1,0 +1,31 @@
+"""The progress reports reach the listeners of this process while they listen, and only then."""
+
+from opt2vla import progress
+
+
+class Recorder(progress.Listener):
+    def __init__(self) -> None:
+        self.seen: list[tuple] = []
+
+    def update(self, bar: progress.Bar) -> None:
+        self.seen.append((bar.key, bar.done, bar.total))
+
+    def step(self, line: str) -> None:
+        self.seen.append(("step", line))
+
+
+def test_a_listener_sees_each_tick_and_step_while_it_listens(capsys):
+    recorder = Recorder()
+    with progress.listening(recorder):
+        assert list(progress.track(iter("abc"), "letters")) == ["a", "b", "c"]
+        progress.step("letters: done")
+    progress.step("after")
+    assert recorder.seen == [("letters", 0, 3), ("letters", 1, 3), ("letters", 2, 3), ("letters", 3, 3),
+                             ("step", "letters: done")]
+    assert capsys.readouterr().out == "letters: done\nafter\n"  # a step is printed for the run log either way
+
+
+def test_a_bar_never_passes_its_total():
+    bar = progress.bar("b", "b", 2)
+    bar.advance(5)
+    assert bar.done == 2
