@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from prefect import flow
 from prefect.artifacts import create_markdown_artifact
-from pydantic import BaseModel, Field
+from pydantic import Field
 
+from flows.params import StageParams
 from flows.release import ReleaseParams, release
 from flows.to_generation import ToGenerationParams, to_generation
 from flows.vla_training import VlaTrainingParams, vla_training
@@ -16,9 +17,7 @@ from tasks.release import release_markdown
 from tasks.to_generation import existing_library
 
 
-class FactoryParams(BaseModel):
-    preset: str = Field("local", description="smoke, local, bench or paper")
-    store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
+class FactoryParams(StageParams):
     vla: bool = Field(True, description="fine-tune the preset's VLA variants on the new release")
 
 

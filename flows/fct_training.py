@@ -5,8 +5,9 @@ from __future__ import annotations
 import os
 
 from prefect import flow
-from pydantic import BaseModel, Field
+from pydantic import Field
 
+from flows.params import StageParams
 from flows.to_generation import ToGenerationParams, to_generation
 from opt2vla import progress
 from schemas.artifacts import ArtifactRef
@@ -19,11 +20,9 @@ from tasks.to_generation import existing_library
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
-class FctTrainingParams(BaseModel):
-    preset: str = Field("local", description="smoke, local, bench or paper")
+class FctTrainingParams(StageParams):
     skills: list[str] = Field(list(SKILLS), description="skills to train")
     variants: list[Variant] = Field(list(Variant), description="MO, FC and/or FCT")
-    store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
 
 
 DEFAULT_FCT_PARAMS = FctTrainingParams()

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from prefect import flow
-from pydantic import BaseModel, Field
+from pydantic import Field
 
+from flows.params import StageParams
 from flows.rollouts import RolloutParams, rollouts
 from opt2vla import progress
 from schemas.control import Variant
@@ -15,10 +16,8 @@ from tasks.release import build_release
 from tasks.to_generation import existing_library
 
 
-class ReleaseParams(BaseModel):
-    preset: str = Field("local", description="smoke, local, bench or paper")
+class ReleaseParams(StageParams):
     skills: list[str] = Field(list(SKILLS), description="skills in the release")
-    store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
     version: str | None = Field(None, description="version to publish (default: the next vN; refused if it exists)")
 
 

@@ -10,9 +10,10 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from prefect import flow
 from prefect.task_runners import ProcessPoolTaskRunner
-from pydantic import BaseModel, Field
+from pydantic import Field
 
 from flows.fct_training import FctTrainingParams, fct_training
+from flows.params import StageParams
 from flows.progress import wait_with_progress
 from opt2vla import progress
 from opt2vla.rollouts.plan import plan_episodes, shards_of
@@ -25,10 +26,8 @@ from tasks.rollouts import existing_shard, record_rollout_shard
 from tasks.to_generation import existing_library, load_library
 
 
-class RolloutParams(BaseModel):
-    preset: str = Field("local", description="smoke, local, bench or paper")
+class RolloutParams(StageParams):
     skills: list[str] = Field(list(SKILLS), description="skills to record")
-    store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
 
 
 DEFAULT_ROLLOUT_PARAMS = RolloutParams()

@@ -10,8 +10,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from prefect import flow, unmapped
 from prefect.task_runners import ProcessPoolTaskRunner
-from pydantic import BaseModel, Field
+from pydantic import Field
 
+from flows.params import StageParams
 from flows.progress import wait_with_progress
 from opt2vla import progress
 from schemas.artifacts import ArtifactRef
@@ -20,12 +21,10 @@ from schemas.skills import SKILLS
 from tasks.to_generation import existing_library, groups_of, publish_reference_library, solve_trajectory_group
 
 
-class ToGenerationParams(BaseModel):
+class ToGenerationParams(StageParams):
     """Parameters of the TO stage (shown as a form in the Prefect UI)."""
 
-    preset: str = Field("local", description="smoke, local, bench or paper")
     skills: list[str] = Field(list(SKILLS), description="skills to generate")
-    store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
 
 
 DEFAULT_TO_PARAMS = ToGenerationParams()

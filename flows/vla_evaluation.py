@@ -6,21 +6,20 @@ import os
 from pathlib import Path
 
 from prefect import flow
-from pydantic import BaseModel, Field
+from pydantic import Field
 
+from flows.params import StageParams
 from opt2vla.evaluation.scenes import SCENES_PER_SKILL
 from tasks.vla_evaluation import evaluate_vla
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
-class VlaEvaluationParams(BaseModel):
-    preset: str = Field("local", description="smoke, local, bench or paper")
+class VlaEvaluationParams(StageParams):
     release: str | None = Field(None, description="NAME or NAME@VERSION the variants trained on; default: latest")
     variants: list[str] | None = Field(None, description="C0-C8; default: the preset's")
     scenes: int = Field(SCENES_PER_SKILL, ge=1, description="scenes per skill (the paper's 10)")
     out: str = Field("results/vla", description="folder for the tables, figures and per-episode scores")
-    store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
 
 
 DEFAULT_VLA_EVALUATION_PARAMS = VlaEvaluationParams()

@@ -5,8 +5,9 @@ from __future__ import annotations
 import os
 
 from prefect import flow
-from pydantic import BaseModel, Field
+from pydantic import Field
 
+from flows.params import StageParams
 from opt2vla import progress
 from schemas.artifacts import ArtifactRef
 from schemas.presets import get_preset
@@ -18,11 +19,9 @@ from tasks.vla import compute_release_features, train_vla
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
-class VlaTrainingParams(BaseModel):
-    preset: str = Field("local", description="smoke, local, bench or paper")
+class VlaTrainingParams(StageParams):
     release: str | None = Field(None, description="NAME or NAME@VERSION; default: the preset's release, latest")
     variants: list[str] | None = Field(None, description="C0-C8; default: the preset's")
-    store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
 
 
 DEFAULT_VLA_PARAMS = VlaTrainingParams()

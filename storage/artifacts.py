@@ -6,19 +6,18 @@ local backend the whole folder is staged under a hidden temporary name and renam
 appears at once. A folder with files but no manifest (a killed writer) is invisible and is replaced by the next write.
 """
 
-import errno
 import hashlib
 import json
 import os
 import re
-import shutil
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from storage.atomic import atomic_path, read_chunks, temp_name, write_chunks
+from storage.atomic import atomic_path, read_chunks, write_chunks
+from storage.commit import MANIFEST, PendingArtifact, file_entry
 from storage.errors import (
     ArtifactCorruptError,
     ArtifactError,
@@ -28,12 +27,10 @@ from storage.errors import (
     ObjectNotFoundError,
 )
 from storage.keys import validate_key
-from storage.local import LocalStore
 from storage.paths import inside
 from storage.store import ObjectStore
 
 ARTIFACTS = "artifacts"
-MANIFEST = "manifest.json"
 _DIGEST = re.compile(r"^[0-9a-f]{64}$")
 _DIGEST_PREFIX = re.compile(r"^[0-9a-f]{1,64}$")
 
@@ -178,9 +175,8 @@ class ArtifactWriter:
 
     def _commit(self) -> dict[str, Any]:
         self._manifest({})  # fail on an unserializable summary before any upload
-        if isinstance(self.store, LocalStore):
-            return _commit_local(self, self.store)
-        return _commit_manifest_last(self, self.store)
+        return self.store.commit(PendingArtifact(f"{self.stage}/{self.digest}", self.prefix, dict(self._items),
+                                                 self._manifest))
 
 
 def write_artifact(
@@ -201,70 +197,6 @@ def write_artifact(
     return ArtifactWriter(
         store, stage=stage, code_version=code_version, config=config, seed=seed, upstream=upstream or {}, digest=digest
     )
-
-
-def _commit_manifest_last(writer: ArtifactWriter, store: ObjectStore) -> dict[str, Any]:
-    """Generic commit (S3): clear leftovers of an interrupted write, upload the files, then the manifest."""
-    prefix = writer.prefix
-    files = {name: file_entry(_chunks_of(item)) for name, item in writer._items.items()}
-    manifest, text = writer._manifest(files)
-    if store.exists(f"{prefix}/{MANIFEST}"):
-        raise ArtifactExistsError(f"artifact {writer.stage}/{writer.digest} already exists in {store.url}")
-    store.delete_prefix(prefix)
-    written: list[str] = []
-    try:
-        for name, item in writer._items.items():
-            key = f"{prefix}/{name}"
-            written.append(key)  # before the call: a request that fails may still have landed
-            if isinstance(item, bytes):
-                store.put_bytes(key, item)
-            else:
-                store.put_file(key, item)
-        written.insert(0, f"{prefix}/{MANIFEST}")  # removed first on failure, so the artifact vanishes at once
-        store.put_bytes(f"{prefix}/{MANIFEST}", text)
-    except BaseException:
-        for key in written:
-            try:
-                store.delete(key)
-            except Exception:
-                pass  # best effort: the original error is the one to report
-        raise
-    return manifest
-
-
-def _commit_local(writer: ArtifactWriter, store: LocalStore) -> dict[str, Any]:
-    """Local commit: stage the folder under a hidden temporary name next to the target, then rename it into place."""
-    target = store.path(writer.prefix)
-    if (target / MANIFEST).is_file():
-        raise ArtifactExistsError(f"artifact {writer.stage}/{writer.digest} already exists in {store.url}")
-    staging = target.parent / temp_name()
-    staging.mkdir(parents=True)
-    try:
-        files = {}
-        for name, item in writer._items.items():
-            hashing = _Hashing(_chunks_of(item))
-            write_chunks(staging.joinpath(*name.split("/")), iter(hashing))
-            files[name] = hashing.entry()
-        manifest, text = writer._manifest(files)
-        write_chunks(staging / MANIFEST, [text])
-        _rename_into_place(staging, target, writer)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    return manifest
-
-
-def _rename_into_place(staging: Path, target: Path, writer: ArtifactWriter) -> None:
-    try:
-        os.rename(staging, target)  # replaces a missing or empty folder atomically
-        return
-    except OSError as exc:
-        if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST):
-            raise
-    if (target / MANIFEST).is_file():
-        raise ArtifactExistsError(f"artifact {writer.stage}/{writer.digest} was completed by another writer")
-    shutil.rmtree(target)  # an incomplete folder: files without a manifest
-    os.rename(staging, target)
 
 
 def find_artifact(store: ObjectStore, stage: str, digest: str) -> dict[str, Any] | None:
@@ -421,33 +353,3 @@ def files_problem(files: Any) -> str | None:
         if not isinstance(size, int) or not isinstance(sha, str):
             return f"has no size and sha256 for '{name}'"
     return None
-
-
-def _chunks_of(item: Path | bytes) -> Iterable[bytes]:
-    return [item] if isinstance(item, bytes) else read_chunks(item)
-
-
-class _Hashing:
-    """Counts and hashes the chunks that pass through it."""
-
-    def __init__(self, chunks: Iterable[bytes]) -> None:
-        self._chunks = chunks
-        self._sha = hashlib.sha256()
-        self._size = 0
-
-    def __iter__(self) -> Iterator[bytes]:
-        for chunk in self._chunks:
-            self._sha.update(chunk)
-            self._size += len(chunk)
-            yield chunk
-
-    def entry(self) -> dict[str, Any]:
-        return {"size": self._size, "sha256": self._sha.hexdigest()}
-
-
-def file_entry(chunks: Iterable[bytes]) -> dict[str, Any]:
-    """`{"size", "sha256"}` of a stream of bytes."""
-    hashing = _Hashing(chunks)
-    for _ in hashing:
-        pass
-    return hashing.entry()

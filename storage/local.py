@@ -1,12 +1,14 @@
 """The local-directory backend (the embedded default): one file per object under a root folder."""
 
+import errno
 import os
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
 
-from storage.atomic import atomic_path, read_chunks, write_chunks
-from storage.errors import ObjectNotFoundError, StorageError
+from storage.atomic import atomic_path, read_chunks, temp_name, write_chunks
+from storage.commit import MANIFEST, Hashing, PendingArtifact, chunks_of
+from storage.errors import ArtifactExistsError, ObjectNotFoundError, StorageError
 from storage.keys import TEMP_MARKER, validate_key
 from storage.paths import check_writable
 from storage.store import ObjectStore
@@ -36,6 +38,28 @@ class LocalStore(ObjectStore):
     def path(self, key: str) -> Path:
         """The local file that holds `key` (validated, always inside the root)."""
         return self._root.joinpath(*validate_key(key).split("/"))
+
+    def commit(self, pending: PendingArtifact) -> dict:
+        """Stage the artifact's folder under a hidden temporary name next to its place, then rename it into place:
+        the whole file set appears at once. A folder there without a manifest (a killed writer) is replaced."""
+        target = self.path(pending.prefix)
+        if (target / MANIFEST).is_file():
+            raise ArtifactExistsError(f"artifact {pending.name} already exists in {self.url}")
+        staging = target.parent / temp_name()
+        staging.mkdir(parents=True)
+        try:
+            entries = {}
+            for name, item in pending.files.items():
+                hashing = Hashing(chunks_of(item))
+                write_chunks(staging.joinpath(*name.split("/")), iter(hashing))
+                entries[name] = hashing.entry()
+            manifest, text = pending.manifest(entries)
+            write_chunks(staging / MANIFEST, [text])
+            _rename_into_place(staging, target, pending.name)
+        except BaseException:
+            shutil.rmtree(staging, ignore_errors=True)
+            raise
+        return manifest
 
     def _put_bytes(self, key: str, data: bytes) -> None:
         self._write(key, [data])
@@ -100,3 +124,16 @@ class LocalStore(ObjectStore):
 
     def _missing(self, key: str) -> ObjectNotFoundError:
         return ObjectNotFoundError(f"no object '{key}' in {self.url}")
+
+
+def _rename_into_place(staging: Path, target: Path, name: str) -> None:
+    try:
+        os.rename(staging, target)  # replaces a missing or empty folder atomically
+        return
+    except OSError as exc:
+        if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+            raise
+    if (target / MANIFEST).is_file():
+        raise ArtifactExistsError(f"artifact {name} was completed by another writer")
+    shutil.rmtree(target)  # an incomplete folder: files without a manifest
+    os.rename(staging, target)

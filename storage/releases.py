@@ -15,8 +15,9 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from storage.artifacts import MANIFEST, artifact_prefix, file_entry, files_problem, find_artifact
+from storage.artifacts import artifact_prefix, files_problem, find_artifact
 from storage.atomic import atomic_path, read_chunks, write_chunks
+from storage.commit import MANIFEST, file_entry
 from storage.errors import ArtifactCorruptError, ArtifactNotFoundError, StorageError
 from storage.paths import inside
 from storage.store import ObjectStore

@@ -12,7 +12,8 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from pathlib import Path
 
-from storage.errors import StorageError
+from storage.commit import MANIFEST, PendingArtifact, chunks_of, file_entry
+from storage.errors import ArtifactExistsError, StorageError
 from storage.keys import validate_key, validate_prefix
 
 ACCEPTED_URLS = "file:///absolute/path, a plain relative or absolute path, or s3://bucket/optional/prefix"
@@ -82,6 +83,37 @@ class ObjectStore(ABC):
         if not folder:
             raise StorageError(f"refusing to delete every object in {self.url}: give a non-empty prefix")
         self._delete_prefix(folder)
+
+    def commit(self, pending: PendingArtifact) -> dict:
+        """Write an artifact so that it exists only once complete (generic, S3): refuse a complete one, clear the
+        leftovers of an interrupted write, upload the files, then the manifest. On a failure every key this call
+        may have written is removed again (the manifest first, so the artifact vanishes at once). Returns the
+        manifest."""
+        entries = {name: file_entry(chunks_of(item)) for name, item in pending.files.items()}
+        manifest, text = pending.manifest(entries)
+        manifest_key = f"{pending.prefix}/{MANIFEST}"
+        if self.exists(manifest_key):
+            raise ArtifactExistsError(f"artifact {pending.name} already exists in {self.url}")
+        self.delete_prefix(pending.prefix)
+        written: list[str] = []
+        try:
+            for name, item in pending.files.items():
+                key = f"{pending.prefix}/{name}"
+                written.append(key)  # before the call: a request that fails may still have landed
+                if isinstance(item, bytes):
+                    self.put_bytes(key, item)
+                else:
+                    self.put_file(key, item)
+            written.insert(0, manifest_key)
+            self.put_bytes(manifest_key, text)
+        except BaseException:
+            for key in written:
+                try:
+                    self.delete(key)
+                except Exception:
+                    pass  # best effort: the original error is the one to report
+            raise
+        return manifest
 
     @abstractmethod
     def check(self, *, write: bool = False) -> None:

@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from flows.params import DEFAULT_SCHEDULE
 from opt2vla.cli.common import (
     DEFAULT_STORE,
     PREFECT_HOME,
@@ -174,7 +175,7 @@ def stage_vla(
 def serve(
     host: Annotated[str, typer.Option(help="address of the Prefect server and UI")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="port of the Prefect server and UI")] = 4200,
-    schedule: Annotated[str, typer.Option(help="cron schedule of the factory rebuild, or 'off'")] = "0 3 * * 1",
+    schedule: Annotated[str, typer.Option(help="cron schedule of the factory rebuild, or 'off'")] = DEFAULT_SCHEDULE,
     preset: PresetOption = "local",
     store: StoreOption = DEFAULT_STORE,
 ) -> None:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-import storage.artifacts as artifacts
+import storage.local as local
 from storage.artifacts import (
     MANIFEST,
     artifact_digest,
@@ -213,7 +213,7 @@ def test_a_failed_local_rename_leaves_no_staging_folder(tmp_path: Path, monkeypa
     def disk_full(*args: object) -> None:
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(artifacts, "_rename_into_place", disk_full)
+    monkeypatch.setattr(local, "_rename_into_place", disk_full)
     with pytest.raises(OSError, match="No space"):
         _write(store, a=b"1", b=b"2")
     assert [p for p in tmp_path.rglob("*") if p.is_file()] == []

@@ -1,0 +1,27 @@
+"""The served deployments and the work-pool recipe (`deploy/prefect.yaml`) describe the same stages, with the same
+schedule and defaults."""
+
+import importlib
+from pathlib import Path
+
+import yaml
+
+from flows.deployments import deployments
+from flows.params import DEFAULT_SCHEDULE
+
+RECIPE = Path(__file__).parents[2] / "deploy" / "prefect.yaml"
+
+
+def test_the_recipe_and_the_served_deployments_agree():
+    recipe = {d["name"]: d for d in yaml.safe_load(RECIPE.read_text())["deployments"]}
+    served = {d.name: d for d in deployments(DEFAULT_SCHEDULE, "local", ".factory/store")}
+    assert recipe.keys() == served.keys()
+    assert [s["cron"] for s in recipe["factory"]["schedules"]] == [DEFAULT_SCHEDULE]
+    assert [s.schedule.cron for s in served["factory"].schedules] == [DEFAULT_SCHEDULE]
+    for name, deployment in served.items():
+        path, function = recipe[name]["entrypoint"].split(":")
+        assert getattr(importlib.import_module(path.removesuffix(".py").replace("/", ".")), function).name == \
+            deployment.flow_name
+        served_params = deployment.parameters["params"]
+        for key, value in recipe[name]["parameters"]["params"].items():
+            assert served_params[key] == value, (name, key)
