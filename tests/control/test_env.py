@@ -7,6 +7,7 @@ import torch
 
 from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.observations import OBS_GROUPS, group_dims
+from opt2vla.control.rewards import REWARD_TABLE
 from schemas.control import Variant
 
 
@@ -37,7 +38,13 @@ def test_observation_groups_have_the_tables_dimensions(library, variant):
 def test_zero_actions_hold_the_reference_start_with_finite_rewards(library):
     _, out, extras = _rollout(library, Variant.FCT, seed=1)
     rewards = torch.stack([r for _, r, _ in out])
-    assert torch.isfinite(rewards).all() and rewards.mean() > 0
+    assert torch.isfinite(rewards).all()
+    terms = {k.removeprefix("/reward/"): v for k, v in extras["log"].items() if k.startswith("/reward/")}
+    assert terms.keys() == {t.name for t in REWARD_TABLE}  # FCT: every row of the paper's table
+    assert rewards[-1].mean().item() == pytest.approx(sum(terms.values()), rel=1e-5)  # the reward is their sum
+    # on the reference start the base and the hands are where the reference puts them: those kernels are near 1
+    for name in ("base_pos", "base_ori", "ee_pos"):
+        assert terms[name] > 0.8 * next(t.weight for t in REWARD_TABLE if t.name == name), name
     assert not torch.stack([d for _, _, d in out]).any()  # 0.15 s near the start: nobody falls or times out
     assert {"/reward/contact_force", "/reward/joint_torque", "/termination/fell"} <= extras["log"].keys()
 

@@ -1,6 +1,7 @@
 import pytest
+import torch
 
-from opt2vla.control.observations import OBS_GROUPS, OBSERVATION_TABLE, group_dims, group_terms
+from opt2vla.control.observations import OBSERVATION_TABLE, group_dims, group_terms
 from schemas.control import Variant
 
 FORCE_OR_TORQUE = {"arm_torque", "ref_contact_force", "ref_arm_torque", "contact_force"}
@@ -29,5 +30,23 @@ def test_force_variants_get_the_force_command_and_only_fct_gets_to_torques_and_o
     assert ("ref_arm_torque" in privileged) is (variant == Variant.FCT)
 
 
-def test_the_critic_reads_the_privileged_group():
-    assert OBS_GROUPS == {"actor": ["policy"], "critic": ["policy", "privileged"]}
+@pytest.mark.parametrize("variant", [Variant.MO, Variant.FCT])
+def test_rsl_rl_gives_the_actor_its_group_and_the_critic_both(library, variant):
+    """What rsl-rl builds from our runner config: an empty or wrong ``obs_groups`` would silently give the critic
+    the actor's inputs only."""
+    from rsl_rl.runners import OnPolicyRunner
+
+    from opt2vla.control.env import ForceTrackingEnv
+    from opt2vla.control.training import runner_config
+    from schemas.control import PPOSettings
+
+    env = ForceTrackingEnv("box_pickup", library, variant, num_envs=2, seed=0, n_workers=1)
+    try:
+        runner = OnPolicyRunner(env, runner_config(PPOSettings(num_envs=2, hidden_dims=(8,))), log_dir=None,
+                                device="cpu")
+        dims = group_dims(variant)
+        first = {name: next(m for m in model.modules() if isinstance(m, torch.nn.Linear)).in_features
+                 for name, model in (("actor", runner.alg.actor), ("critic", runner.alg.critic))}
+        assert first == {"actor": dims["policy"], "critic": dims["policy"] + dims["privileged"]}
+    finally:
+        env.close()

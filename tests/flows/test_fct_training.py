@@ -1,5 +1,10 @@
 """The FCT-training stage through Prefect: trains on the library artifact, exports, and is cached."""
 
+import json
+
+import numpy as np
+import pytest
+
 from storage import list_artifacts, open_store, verify_artifact
 
 
@@ -19,7 +24,6 @@ def test_fct_training_trains_exports_and_caches(prefect_api, tmp_path):
     again = fct_training(params)
     assert again == first
     # the ONNX export stands alone (weights embedded) and agrees with the TorchScript one
-    import numpy as np
     import onnx
     import torch
     from onnx.reference import ReferenceEvaluator
@@ -38,6 +42,13 @@ def test_fct_training_trains_exports_and_caches(prefect_api, tmp_path):
     table = evaluate_preset("smoke", store, ["box_pickup"], [Variant.MO], tmp_path / "eval", command="test")
     row = table["box_pickup"]["MO"]
     assert row["5"]["episodes"] == 1 and row["15"]["episodes"] == 1 and row["10"]["episodes"] == 0
-    assert row["avg"]["episodes"] == 2 and row["avg"]["mae_n"] is not None
+    assert row["avg"]["episodes"] == 2
+    # the avg row pools the sustained-window samples of the evaluated episodes (the paper's MAE), as recorded
+    records = json.loads((tmp_path / "eval" / "force_tracking_episodes.json").read_text())["box_pickup"]["MO"]
+    scored = [r for r in records["records"] if r["target_force_n"] in (5.0, 15.0) and r["samples"]]
+    assert scored and row["avg"]["mae_n"] == pytest.approx(
+        sum(r["mae_n"] * r["samples"] for r in scored) / sum(r["samples"] for r in scored))
+    assert row["avg"]["success_rate"] == np.mean([r["success"] for r in records["records"]
+                                                  if r["target_force_n"] in (5.0, 15.0)])
     assert {p.name for p in (tmp_path / "eval").iterdir()} >= {"force_tracking.json", "force_tracking.md",
                                                               "force_distributions.png", "provenance.json"}

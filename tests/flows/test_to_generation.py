@@ -81,8 +81,9 @@ def test_a_killed_stage_leaves_no_partial_artifact_and_the_rerun_completes(prefe
         time.sleep(0.2)
     time.sleep(1.0)
     os.killpg(victim.pid, signal.SIGKILL)
-    victim.wait()
+    assert victim.wait() == -signal.SIGKILL  # killed, not finished before the kill
     opened = open_store(str(store))
+    assert len(list_artifacts(opened, "to_generation")) < 3  # the kill landed mid-stage
     for manifest in list_artifacts(opened):
         assert verify_artifact(opened, manifest["stage"], manifest["digest"]) == []
     done = subprocess.run(cli, env=env, capture_output=True, text=True, timeout=600)

@@ -1,9 +1,11 @@
 import mujoco
 import numpy as np
+import pytest
 
 from opt2vla.robot import model as robot
+from opt2vla.sim.batched import SUBSTEPS
 from opt2vla.sim.benchmark import bench_render, bench_sim
-from opt2vla.sim.render import CameraRenderer
+from opt2vla.sim.render import CameraRenderer, fast_renderer
 from opt2vla.skills import get_skill
 from schemas.skills import WipeParams
 
@@ -28,8 +30,24 @@ def test_chest_camera_sees_the_table_and_its_appearance():
     assert wood[patch][..., 0].mean() > wood[patch][..., 2].mean() + 30
 
 
-def test_benchmarks_report_their_keys():
+def test_the_benchmarks_compare_like_with_like():
+    """Each ratio is its two measured rates, and its baseline does the same work: the bare renderer draws the very
+    image the pipeline's camera draws; the closed loop runs the same physics plus a policy, so it is not faster."""
     sim = bench_sim(num_envs=4, n_control_steps=3, repeats=1)
-    assert {"raw_physics_steps_per_s", "control_steps_per_s", "ratio"} <= sim.keys() and sim["ratio"] > 0
+    assert sim["ratio"] == pytest.approx(sim["control_steps_per_s"] * SUBSTEPS / sim["raw_physics_steps_per_s"])
+    assert 0 < sim["ratio"] < 1.5  # timing noise aside
     render = bench_render(n_frames=2, repeats=1)
-    assert {"bare_fps", "pipeline_fps", "ratio"} <= render.keys() and render["ratio"] > 0
+    assert render["ratio"] == pytest.approx(render["pipeline_fps"] / render["bare_fps"])
+    sk = get_skill("box_pickup")
+    model = sk.make_model(sk.default_params())
+    data = mujoco.MjData(model)
+    data.qpos[:36] = robot.default_qpos()
+    mujoco.mj_forward(model, data)
+    with CameraRenderer(model) as camera:
+        pipeline = camera.render(data).copy()
+    bare = fast_renderer(model, *robot.CHEST_CAMERA_RESOLUTION)
+    try:
+        bare.update_scene(data, camera=robot.CHEST_CAMERA)
+        np.testing.assert_array_equal(bare.render(), pipeline)
+    finally:
+        bare.close()
