@@ -34,10 +34,10 @@ def factory(params: FactoryParams = DEFAULT_FACTORY_PARAMS) -> dict:
     cached = {s: existing_library(preset.to_generation[s], params.store) for s in SKILLS}
     missing = [s for s, ref in cached.items() if ref is None]
     if missing:
-        to_generation(ToGenerationParams(preset=params.preset, skills=missing, store=params.store))
+        to_generation(ToGenerationParams(**params.shared(), skills=missing))
     else:
         progress.step("to_generation: every reference library is cached")
-    record = release(ReleaseParams(preset=params.preset, store=params.store))
+    record = release(ReleaseParams(**params.shared()))
     if params.vla:
         vla_training(VlaTrainingParams(preset=params.preset, release=f"{record['name']}@{record['version']}",
                                        store=params.store))

@@ -37,7 +37,7 @@ def fct_training(params: FctTrainingParams = DEFAULT_FCT_PARAMS) -> dict[str, Ar
     libraries = {s: existing_library(preset.to_generation[s], params.store) for s in params.skills}
     missing = [s for s, ref in libraries.items() if ref is None]
     if missing:
-        libraries |= to_generation(ToGenerationParams(preset=params.preset, skills=missing, store=params.store))
+        libraries |= to_generation(ToGenerationParams(**params.shared(), skills=missing))
     controllers: dict[str, ArtifactRef] = {}
     for skill in params.skills:
         for variant in params.variants:

@@ -28,7 +28,7 @@ DEFAULT_RELEASE_PARAMS = ReleaseParams()
 def release(params: ReleaseParams = DEFAULT_RELEASE_PARAMS) -> dict:
     """Aggregate the shards into LeRobot v3.0, export GR00T v2.1, collect MCAP logs, write the card, publish."""
     preset = get_preset(params.preset)
-    shards = rollouts(RolloutParams(preset=params.preset, skills=params.skills, store=params.store))
+    shards = rollouts(RolloutParams(**params.shared(), skills=params.skills))
     libraries = {s: existing_library(preset.to_generation[s], params.store) for s in params.skills}
     controllers = {s: existing_controller(s, Variant.FCT, preset.fct_training, libraries[s], params.store)
                    for s in params.skills}

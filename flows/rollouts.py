@@ -9,11 +9,10 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from prefect import flow
-from prefect.task_runners import ProcessPoolTaskRunner
 from pydantic import Field
 
 from flows.fct_training import FctTrainingParams, fct_training
-from flows.params import StageParams
+from flows.params import StageParams, task_runner
 from flows.progress import wait_with_progress
 from opt2vla import progress
 from opt2vla.rollouts.plan import plan_episodes, shards_of
@@ -33,7 +32,7 @@ class RolloutParams(StageParams):
 DEFAULT_ROLLOUT_PARAMS = RolloutParams()
 
 
-@flow(name="rollouts", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
+@flow(name="rollouts", log_prints=True)
 def rollouts(params: RolloutParams = DEFAULT_ROLLOUT_PARAMS) -> dict[str, list[ArtifactRef]]:
     """Record every shard of each skill (training the FCT controller first if it is missing)."""
     preset = get_preset(params.preset)
@@ -42,24 +41,27 @@ def rollouts(params: RolloutParams = DEFAULT_ROLLOUT_PARAMS) -> dict[str, list[A
                    for s, ref in libraries.items()}
     missing = [s for s, ref in controllers.items() if ref is None]
     if missing:
-        trained = fct_training(FctTrainingParams(preset=params.preset, skills=missing, variants=[Variant.FCT],
-                                                 store=params.store))
+        trained = fct_training(FctTrainingParams(**params.shared(), skills=missing, variants=[Variant.FCT]))
         libraries |= {s: existing_library(preset.to_generation[s], params.store) for s in missing}
         controllers |= {s: trained[f"{s}/FCT"] for s in missing}
     config = preset.rollouts
     refs: dict[str, list] = {}
-    pending = []
-    for skill in params.skills:
-        plan = shards_of(plan_episodes(load_library(libraries[skill]), config.episodes, config.seed),
-                         config.episodes_per_shard)
-        refs[skill] = []
-        for shard, specs in enumerate(plan):
-            ref = existing_shard(skill, shard, specs, config, libraries[skill], controllers[skill], params.store)
-            if ref is None:
-                ref = record_rollout_shard.submit(skill, shard, specs, config, libraries[skill], controllers[skill],
-                                                  params.store)
-                pending.append(ref)
-            refs[skill].append(ref)
-    progress.step(f"rollouts: {sum(map(len, refs.values())) - len(pending)} shards cached, {len(pending)} to record")
-    wait_with_progress(pending, key="rollouts-progress", what="rollout shards recorded")
-    return {skill: [r if isinstance(r, ArtifactRef) else r.result() for r in shards] for skill, shards in refs.items()}
+    with task_runner(params.cluster, params.store) as runner:
+        pending = []
+        for skill in params.skills:
+            plan = shards_of(plan_episodes(load_library(libraries[skill]), config.episodes, config.seed),
+                             config.episodes_per_shard)
+            refs[skill] = []
+            for shard, specs in enumerate(plan):
+                ref = existing_shard(skill, shard, specs, config, libraries[skill], controllers[skill], params.store)
+                if ref is None:
+                    ref = runner.submit(record_rollout_shard, {
+                        "skill": skill, "shard": shard, "specs": specs, "config": config,
+                        "library": libraries[skill], "controller": controllers[skill], "store_url": params.store})
+                    pending.append(ref)
+                refs[skill].append(ref)
+        progress.step(f"rollouts: {sum(map(len, refs.values())) - len(pending)} shards cached, {len(pending)} to "
+                      "record")
+        wait_with_progress(pending, key="rollouts-progress", what="rollout shards recorded")
+        return {skill: [r if isinstance(r, ArtifactRef) else r.result() for r in shards]
+                for skill, shards in refs.items()}

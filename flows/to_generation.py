@@ -9,10 +9,9 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from prefect import flow, unmapped
-from prefect.task_runners import ProcessPoolTaskRunner
 from pydantic import Field
 
-from flows.params import StageParams
+from flows.params import StageParams, task_runner
 from flows.progress import wait_with_progress
 from opt2vla import progress
 from schemas.artifacts import ArtifactRef
@@ -30,25 +29,26 @@ class ToGenerationParams(StageParams):
 DEFAULT_TO_PARAMS = ToGenerationParams()
 
 
-@flow(name="to_generation", task_runner=ProcessPoolTaskRunner(max_workers=2), log_prints=True)
+@flow(name="to_generation", log_prints=True)
 def to_generation(params: ToGenerationParams = DEFAULT_TO_PARAMS) -> dict[str, ArtifactRef]:
     """Solve every (scene, force) case of each skill's grid with whole-body TO; publish one library per skill.
     A skill whose library already exists for the same inputs is not recomputed."""
     preset = get_preset(params.preset)
     refs: dict[str, ArtifactRef] = {}
-    pending = {}
-    for skill in params.skills:
-        config = preset.to_generation[skill]
-        existing = existing_library(config, params.store)
-        if existing is not None:
-            progress.step(f"{skill}: cached reference library {existing.digest[:12]}")
-            refs[skill] = existing
-            continue
-        groups = groups_of(config)
-        pending[skill] = (config, solve_trajectory_group.map(groups, unmapped(config.solver)))
-    wait_with_progress([f for _, futures in pending.values() for f in futures], key="to-generation-progress",
-                        what="trajectory groups solved")
-    for skill, (config, futures) in pending.items():
-        refs[skill] = publish_reference_library(config, [f.result() for f in futures], params.store, preset.seed)
-        progress.step(f"{skill}: published reference library {refs[skill].digest[:12]} {refs[skill].summary}")
+    with task_runner(params.cluster, params.store) as runner:
+        pending = {}
+        for skill in params.skills:
+            config = preset.to_generation[skill]
+            existing = existing_library(config, params.store)
+            if existing is not None:
+                progress.step(f"{skill}: cached reference library {existing.digest[:12]}")
+                refs[skill] = existing
+                continue
+            pending[skill] = (config, runner.map(solve_trajectory_group, {"cases": groups_of(config),
+                                                                          "solver": unmapped(config.solver)}))
+        wait_with_progress([f for _, futures in pending.values() for f in futures], key="to-generation-progress",
+                           what="trajectory groups solved")
+        for skill, (config, futures) in pending.items():
+            refs[skill] = publish_reference_library(config, [f.result() for f in futures], params.store, preset.seed)
+            progress.step(f"{skill}: published reference library {refs[skill].digest[:12]} {refs[skill].summary}")
     return refs

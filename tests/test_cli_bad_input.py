@@ -83,6 +83,16 @@ def test_a_bad_cron_schedule_is_refused_before_the_server_starts(tmp_path):
             expected="--schedule 'every monday' is not a cron string")
 
 
+@pytest.mark.parametrize(("cluster", "expected"), [
+    ("10.1.2.3", "--cluster '10.1.2.3' is not a Dask scheduler address"),
+    ("tcp://10.1.2.3:8786", "give a shared store (--store s3://bucket/prefix)"),  # remote workers, local store
+])
+def test_a_bad_cluster_is_refused_before_any_work(tmp_path, cluster, expected):
+    for command in (["factory"], ["stage", "to"], ["stage", "rollouts"]):
+        refused(*command, "--preset", "smoke", "--cluster", cluster, "--store", str(tmp_path / "store"),
+                cwd=tmp_path, expected=expected)
+
+
 def test_scene_render_into_a_regular_file_is_refused(tmp_path, regular_file):
     refused("scene", "render", "wipe", "--out", str(regular_file / "x.png"), cwd=tmp_path,
             expected="is not a folder")

@@ -205,10 +205,23 @@ def run_flow(call):
 SkillsOption = Annotated[list[str] | None, typer.Option("--skill", help="skill(s); default: all three")]
 
 
+ClusterOption = Annotated[str | None, typer.Option("--cluster", help=(
+    "tcp://HOST:PORT of a Dask scheduler: run trajectory groups and rollout shards on its workers (workers on "
+    "other hosts need an s3:// store); default: a local pool of 2 processes"))]
+
+
+def checked_cluster(cluster: str | None, store_url: str) -> None:
+    if cluster is not None:
+        from flows.params import check_cluster
+
+        check_cluster(cluster, store_url)
+
+
 def checked_stage_inputs(
-    skill: list[str] | None, preset: str, store: str, endpoint: str | None
+    skill: list[str] | None, preset: str, store: str, endpoint: str | None, cluster: str | None = None
 ) -> tuple[list[str], str]:
-    """Validate the skills and the preset and open the store, before any server starts: (skills, store URL)."""
+    """Validate the skills, the preset and the cluster address and open the store, before any server starts:
+    (skills, store URL)."""
     from opt2vla.skills import get_skill
     from schemas.presets import get_preset
     from schemas.skills import SKILLS
@@ -217,7 +230,9 @@ def checked_stage_inputs(
     for name in skills:
         get_skill(name)
     get_preset(preset)
-    return skills, open_checked_store(store, endpoint, write=True).url
+    url = open_checked_store(store, endpoint, write=True).url
+    checked_cluster(cluster, url)
+    return skills, url
 
 
 def print_refs(refs: dict) -> None:

@@ -11,6 +11,7 @@ from flows.params import DEFAULT_SCHEDULE
 from opt2vla.cli.common import (
     DEFAULT_STORE,
     PREFECT_HOME,
+    ClusterOption,
     EndpointOption,
     PresetOption,
     SkillsOption,
@@ -18,6 +19,7 @@ from opt2vla.cli.common import (
     VariantsOption,
     VlaVariantsOption,
     app,
+    checked_cluster,
     checked_stage_inputs,
     checked_variants,
     console,
@@ -36,6 +38,7 @@ def factory(
     s3_endpoint_url: EndpointOption = None,
     vla: Annotated[bool, typer.Option(help="fine-tune the preset's VLA variants on the release (--no-vla: stop "
                                            "at the release)")] = True,
+    cluster: ClusterOption = None,
 ) -> None:
     """Run the factory on a preset: TO -> FCT controllers -> rollouts -> a dataset release -> VLA planners, each
     stage cached by its artifact digest (an unchanged rerun reuses everything and publishes nothing new)."""
@@ -43,11 +46,12 @@ def factory(
 
     get_preset(preset)
     url = open_checked_store(store, s3_endpoint_url, write=True).url
+    checked_cluster(cluster, url)
 
     def call():
         from flows.factory import FactoryParams, factory
 
-        return factory(FactoryParams(preset=preset, store=url, vla=vla))
+        return factory(FactoryParams(preset=preset, store=url, cluster=cluster, vla=vla))
 
     _print_release(run_flow(call), store)
 
@@ -67,14 +71,15 @@ def stage_to(
     preset: PresetOption = "local",
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
+    cluster: ClusterOption = None,
 ) -> None:
     """Whole-body TO over the preset's force and scene grid: one reference library per skill."""
-    skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url)
+    skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url, cluster)
 
     def call():
         from flows.to_generation import ToGenerationParams, to_generation
 
-        return to_generation(ToGenerationParams(preset=preset, skills=skills, store=url))
+        return to_generation(ToGenerationParams(preset=preset, skills=skills, store=url, cluster=cluster))
 
     print_refs(run_flow(call))
 
@@ -86,16 +91,18 @@ def stage_fct(
     preset: PresetOption = "local",
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
+    cluster: ClusterOption = None,
 ) -> None:
     """Train the force-conditioned controllers (MO / FC / FCT) on the skills' TO libraries (generated first if missing):
     DAgger from the privileged feedback teacher, then PPO fine-tuning where the preset asks for iterations."""
     variants = checked_variants(variant)
-    skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url)
+    skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url, cluster)
 
     def call():
         from flows.fct_training import FctTrainingParams, fct_training
 
-        return fct_training(FctTrainingParams(preset=preset, skills=skills, variants=variants, store=url))
+        return fct_training(FctTrainingParams(preset=preset, skills=skills, variants=variants, store=url,
+                                                 cluster=cluster))
 
     print_refs(run_flow(call))
 
@@ -106,14 +113,15 @@ def stage_rollouts(
     preset: PresetOption = "local",
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
+    cluster: ClusterOption = None,
 ) -> None:
     """Record the preset's rollout shards with the FCT controllers (trained first if missing)."""
-    skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url)
+    skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url, cluster)
 
     def call():
         from flows.rollouts import RolloutParams, rollouts
 
-        return rollouts(RolloutParams(preset=preset, skills=skills, store=url))
+        return rollouts(RolloutParams(preset=preset, skills=skills, store=url, cluster=cluster))
 
     for name, refs in run_flow(call).items():
         print_refs({f"{name}/{i}": ref for i, ref in enumerate(refs)})
@@ -126,18 +134,20 @@ def stage_release(
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
     version: Annotated[str | None, typer.Option(help="version to publish; default: the next vN")] = None,
+    cluster: ClusterOption = None,
 ) -> None:
     """Publish the preset's rollouts as a versioned dataset release (rollouts recorded first if missing)."""
     from storage.releases import check_name
 
     if version is not None:
         check_name("version", version)
-    skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url)
+    skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url, cluster)
 
     def call():
         from flows.release import ReleaseParams, release
 
-        return release(ReleaseParams(preset=preset, skills=skills, store=url, version=version))
+        return release(ReleaseParams(preset=preset, skills=skills, store=url, cluster=cluster,
+                                     version=version))
 
     _print_release(run_flow(call), store)
 
