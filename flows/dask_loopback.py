@@ -1,5 +1,5 @@
-"""A real Dask cluster on this machine: ``dask scheduler`` and ``dask worker`` as separate processes on loopback,
-for the benchmark and the tests of ``--cluster`` (a user's cluster is started by the recipe in ``deploy/dask/``).
+"""A real Dask cluster on this machine, started by the recipe's own scripts (``deploy/dask/scheduler.sh``,
+``deploy/dask/worker.sh``) as separate processes on loopback: for the benchmark and the tests of ``--cluster``.
 """
 
 from __future__ import annotations
@@ -19,9 +19,12 @@ from pathlib import Path
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
 
-def _dask_command() -> list[str]:
-    """The ``dask`` console script of this interpreter's environment."""
-    return [str(Path(sys.executable).with_name("dask"))]
+RECIPE = PROJECT_ROOT / "deploy" / "dask"
+
+
+def _recipe_env() -> dict[str, str]:
+    """The scripts run this interpreter's ``dask``."""
+    return {**os.environ, "DASK": str(Path(sys.executable).with_name("dask"))}
 
 
 @dataclass
@@ -31,14 +34,10 @@ class LoopbackCluster:
     workers: list[subprocess.Popen] = field(default_factory=list)
 
     def add_worker(self, timeout_s: float = 60.0) -> subprocess.Popen:
-        """Start one single-threaded worker process (OMP_NUM_THREADS=1, as the local pool) and wait until the
-        scheduler sees it. The project's root goes first on its PYTHONPATH: a Dask worker puts its own folder
-        on ``sys.path``, and the spill folder it makes there, ``storage/``, would otherwise be imported as an
-        empty namespace package in place of ours (the editable install's finder is asked only after it)."""
-        env = {**os.environ, "OMP_NUM_THREADS": "1",
-               "PYTHONPATH": os.pathsep.join(filter(None, [str(PROJECT_ROOT), os.environ.get("PYTHONPATH")]))}
-        worker = subprocess.Popen([*_dask_command(), "worker", self.address, "--nworkers", "1", "--nthreads", "1",
-                                   "--no-dashboard", "--host", "127.0.0.1"], env=env, stdout=subprocess.DEVNULL,
+        """Start one worker process (``worker.sh``: one thread, OMP_NUM_THREADS=1, the project on PYTHONPATH) and
+        wait until the scheduler sees it."""
+        worker = subprocess.Popen(["bash", str(RECIPE / "worker.sh"), self.address, "--nworkers", "1", "--host",
+                                   "127.0.0.1"], env=_recipe_env(), stdout=subprocess.DEVNULL,
                                   stderr=subprocess.DEVNULL, start_new_session=True)
         self.workers.append(worker)
         self.wait_for_workers(len(self.workers), timeout_s)
@@ -50,19 +49,14 @@ class LoopbackCluster:
         with Client(self.address, timeout=timeout_s) as client:
             client.wait_for_workers(n, timeout=timeout_s)
 
-    def kill_worker(self, worker: subprocess.Popen) -> None:
-        os.killpg(worker.pid, signal.SIGKILL)
-        worker.wait()
-        self.workers.remove(worker)
-
 
 @contextmanager
 def loopback_cluster(workers: int = 1, timeout_s: float = 60.0) -> Iterator[LoopbackCluster]:
     """A scheduler on a free loopback port and ``workers`` worker processes; all stopped on exit."""
     with tempfile.TemporaryDirectory(prefix="dask_") as tmp:
         scheduler_file = Path(tmp) / "scheduler.json"
-        scheduler = subprocess.Popen([*_dask_command(), "scheduler", "--host", "127.0.0.1", "--port", "0",
-                                      "--no-dashboard", "--scheduler-file", str(scheduler_file)],
+        scheduler = subprocess.Popen(["bash", str(RECIPE / "scheduler.sh"), "--scheduler-file", str(scheduler_file)],
+                                     env={**_recipe_env(), "DASK_HOST": "127.0.0.1", "DASK_PORT": "0"},
                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         cluster = None
         try:
