@@ -18,6 +18,7 @@ from opt2vla.cli.common import (
     print_result,
     run_flow,
 )
+from schemas.errors import ConfigError
 
 
 @bench_app.command("sim")
@@ -141,8 +142,22 @@ def bench_shards(
     as_json: Annotated[bool, typer.Option("--json", help="print only the JSON result")] = False,
     skill: Annotated[str, typer.Option(help="skill recorded")] = "box_pickup",
     shards: Annotated[int, typer.Option(min=2, help="one-episode shards recorded")] = 4,
+    cluster: Annotated[str, typer.Option(help=(
+        "local: a process pool of one worker vs two; dask: a Dask cluster on loopback (deploy/dask's scripts) of "
+        "one worker vs two, the shards written to a real SeaweedFS store and compared with the local pool's"))]
+    = "local",
 ) -> None:
-    """Rollout shards (simulation, rendering, MCAP, LeRobot writing) on one worker process vs two."""
+    """Rollout shards (simulation, rendering, MCAP, LeRobot writing) on one worker vs two."""
+    if cluster not in ("local", "dask"):
+        raise ConfigError(f"--cluster {cluster!r}: give local or dask")
+    if cluster == "dask":
+        def call():
+            from flows.benchmark import bench_dask_shards  # imports Prefect: after run_flow configured its logging
+
+            return bench_dask_shards(skill, shards)
+
+        print_result(run_flow(call), as_json, "rollout shards on Dask")
+        return
     from opt2vla.rollouts.benchmark import bench_shards as run
 
     print_result(run(_smoke_library(skill), skill, shards), as_json, "rollout shards")
