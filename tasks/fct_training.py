@@ -15,6 +15,7 @@ from opt2vla.provenance import FCT_TRAINING_PACKAGES, code_version
 from schemas.artifacts import ArtifactRef
 from schemas.control import PPOSettings, Variant
 from storage import artifact_digest, find_artifact, open_store, write_artifact
+from tasks.quiet import quiet_policy_export
 from tasks.to_generation import load_library
 
 STAGE = "fct_training"
@@ -47,6 +48,7 @@ def train_fct_controller(skill: str, variant: Variant, settings: PPOSettings, li
                          store_url: str, seed: int) -> ArtifactRef:
     """PPO on the skill's reference library; the artifact holds the checkpoint, the TorchScript and ONNX policies,
     the training curves (PNG and JSON) and, in its manifest, the config and the library's digest."""
+    quiet_policy_export()
     store = open_store(store_url)
     digest = controller_digest(skill, variant, settings, library)
     with tempfile.TemporaryDirectory(prefix="fct_") as tmp:
