@@ -168,9 +168,12 @@ def _quiet_prefect_console() -> None:
     """Unless debugging (or the user has a logging config), give Prefect, before it is imported here and in the
     worker processes that inherit the environment, a copy of its logging config whose console formatter is
     `traceback_free_formatter` and, unless verbose, whose console handler shows warnings and errors only (the run
-    logs still get everything: the API handler is separate)."""
+    logs still get everything: the API handler is separate). Unless verbose, the tqdm bars of the libraries
+    (LeRobot's aggregation, ``datasets``) are off as well: the console has its own bars."""
     import importlib.util
 
+    if not verbose():
+        os.environ.setdefault("TQDM_DISABLE", "1")  # read when tqdm is imported, here and in the worker processes
     if debugging() or "PREFECT_LOGGING_SETTINGS_PATH" in os.environ:
         return
     spec = importlib.util.find_spec("prefect")  # finds the package without importing it
