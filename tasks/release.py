@@ -9,7 +9,7 @@ import json
 import tempfile
 from pathlib import Path
 
-from prefect import get_run_logger, task
+from prefect import task
 from prefect.artifacts import create_markdown_artifact
 
 from opt2vla import progress
@@ -57,12 +57,11 @@ def build_release(config: ReleaseConfig, preset: str, seed: int, shards: dict[st
     ``dis`` prints into a captured stdout; under Prefect's print-to-log that disassembly went to the run log
     instead (and dill found no globals)."""
     quiet_media_and_progress()
-    logger = get_run_logger()
     store = open_store(store_url)
     digest = release_digest(config, shards, libraries, controllers)
     published = [r for r in list_releases(store, config.name) if r["digest"] == digest]
     if published and version in (None, published[-1]["version"]):
-        logger.info("release %s@%s already holds these inputs", config.name, published[-1]["version"])
+        progress.step(f"release {config.name}@{published[-1]['version']} already holds these inputs")
         return published[-1]
     if find_artifact(store, RELEASE_STAGE, digest) is None:
         with tempfile.TemporaryDirectory(prefix="release_") as tmp:
