@@ -31,6 +31,10 @@ class Served:
         with urllib.request.urlopen(request, timeout=10) as response:
             return json.load(response)
 
+    def get(self, path: str) -> dict:
+        with urllib.request.urlopen(f"{self.api}/{path}", timeout=10) as response:
+            return json.load(response)
+
 
 def wait_for(predicate: Callable[[], object], timeout_s: float, what: str, poll_s: float = 0.5) -> object:
     """Poll ``predicate`` every ``poll_s`` until it returns something truthy; return that."""

@@ -16,7 +16,7 @@ import pytest
 
 from storage import list_artifacts, open_store
 from storage.releases import list_releases
-from tests.flows.served import serve, wait_for
+from tests.flows.served import Served, serve, wait_for
 
 webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is in the test extras: make install")
 from selenium.common.exceptions import (  # noqa: E402
@@ -30,6 +30,7 @@ from selenium.webdriver.common.keys import Keys  # noqa: E402
 
 CHROMEDRIVER = "/usr/bin/chromedriver"  # Debian's chromium-driver (deploy/install-system-deps.sh): no downloads
 RUN_TIMEOUT_S = 600
+TERMINAL = ("Completed", "Failed", "Crashed", "Cancelled")
 
 
 @pytest.fixture(scope="module")
@@ -50,11 +51,11 @@ def browser() -> Iterator[webdriver.Chrome]:
 
 
 @pytest.fixture(scope="module")
-def ui(tmp_path_factory) -> Iterator[str]:
+def ui(tmp_path_factory) -> Iterator[Served]:
     """The served deployments, with defaults the forms must override (preset local, a store nobody uses)."""
     tmp = tmp_path_factory.mktemp("served")
     with serve(tmp, "local", tmp / "unused-store") as served:
-        yield served.ui
+        yield served
 
 
 def _retry(action: Callable[[], object], what: str) -> object:
@@ -68,9 +69,9 @@ def _retry(action: Callable[[], object], what: str) -> object:
     return wait_for(attempt, 20, what)
 
 
-def _open_custom_run(driver: webdriver.Chrome, ui: str, deployment: str) -> str:
+def _open_custom_run(driver: webdriver.Chrome, ui: Served, deployment: str) -> str:
     """Deployments page -> the deployment -> Run -> Custom run; returns the run name the form proposes."""
-    driver.get(f"{ui}/deployments")
+    driver.get(f"{ui.ui}/deployments")
     time.sleep(1)  # the community pop-up appears on the first visit
     for button in driver.find_elements(By.XPATH, "//button[normalize-space()='Skip']"):
         button.click()
@@ -88,18 +89,29 @@ def _fill(driver: webdriver.Chrome, label: str, value: str) -> None:
     box.send_keys(value)
 
 
-def _submit_and_wait(driver: webdriver.Chrome, run_name: str, shots: Path, prefix: str) -> None:
+def _submit_and_wait(driver: webdriver.Chrome, ui: Served, run_name: str, shots: Path, prefix: str) -> None:
+    """Submit the form, follow the new run's link, and once the run has ended check the run page shows it
+    Completed. While it runs the browser waits on a blank page and the state is polled through the API: the run
+    page redraws its graph with software WebGL, which took a core from the run (the factory then outlasted the
+    timeout on two cores)."""
     driver.save_screenshot(str(shots / f"{prefix}-1-form.png"))
     driver.find_element(By.XPATH, "//button[normalize-space()='Submit']").click()
     link = _retry(lambda: driver.find_element(By.LINK_TEXT, run_name).get_attribute("href"), "the new run's link")
+    driver.get("about:blank")
+    run_id = link.rstrip("/").rsplit("/", 1)[-1]
+
+    def ended() -> str | None:
+        state = ui.get(f"flow_runs/{run_id}")["state_name"]
+        return state if state in TERMINAL else None
+
+    wait_for(ended, RUN_TIMEOUT_S, f"run {run_name} to finish", poll_s=5.0)
     driver.get(link)
 
-    def finished() -> str | None:
-        driver.refresh()
-        state = _retry(lambda: driver.find_element(By.CSS_SELECTOR, ".state-badge").text, "the run's state")
-        return state if state in ("Completed", "Failed", "Crashed", "Cancelled") else None
+    def shown_state() -> str | None:
+        text = driver.find_element(By.CSS_SELECTOR, ".state-badge").text
+        return text if text in TERMINAL else None
 
-    state = wait_for(finished, RUN_TIMEOUT_S, f"run {run_name} to finish", poll_s=5.0)  # a reload costs CPU
+    state = _retry(shown_state, "the run page's final state")
     driver.save_screenshot(str(shots / f"{prefix}-2-finished.png"))
     assert state == "Completed"
 
@@ -130,7 +142,7 @@ def factory_from_form(browser, ui, tmp_path_factory) -> tuple[Path, str]:
     run_name = _open_custom_run(browser, ui, "factory")
     _fill(browser, "Preset", "smoke")
     _fill(browser, "Store", str(store))
-    _submit_and_wait(browser, run_name, shots, "factory")
+    _submit_and_wait(browser, ui, run_name, shots, "factory")
     text = _open_artifact(browser, "factory-summary")
     browser.save_screenshot(str(shots / "factory-3-artifacts.png"))
     return store, text
@@ -172,6 +184,6 @@ def test_one_stage_rerun_from_its_form_runs_only_that_skill(browser, ui, tmp_pat
                .find_element(By.XPATH, "./following::button[1]").click() or True, f"the {skill} item")
     _fill(browser, "Preset", "smoke")
     _fill(browser, "Store", str(store))
-    _submit_and_wait(browser, run_name, tmp_path, "to_generation")
+    _submit_and_wait(browser, ui, run_name, tmp_path, "to_generation")
     assert "wipe" in _open_artifact(browser, "to-library-wipe")
     assert [m["summary"]["skill"] for m in list_artifacts(open_store(str(store)), "to_generation")] == ["wipe"]
