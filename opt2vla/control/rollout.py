@@ -17,9 +17,9 @@ from tensordict import TensorDict
 from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.references import ReferenceSample
 from opt2vla.sim.batched import CONTROL_DT_S, Sensing
-from opt2vla.skills.success import EVALUATED_HANDS, trace_success
+from opt2vla.skills import get_skill
+from opt2vla.skills.success import evaluated_hands, trace_success
 
-PICKUP_HOLD_WINDOW_S = 2.0
 Actor = Callable[[ForceTrackingEnv, TensorDict], torch.Tensor | np.ndarray]
 """Maps the env and its current observations to the next actions (N, 29)."""
 StepHook = Callable[[int, Sensing, ReferenceSample, np.ndarray], None]
@@ -65,7 +65,7 @@ def run_first_episodes(env: ForceTrackingEnv, act: Actor, after_step: StepHook |
     """Run every environment's first episode with ``act`` in the loop; score force over the sustained window and
     the skill's success test on the trace. The env must replay fixed trajectories (``trajectories=``)."""
     skill, library, index = env.skill, env.library, env.fixed_trajectories
-    hands = EVALUATED_HANDS[skill]
+    hands = evaluated_hands(skill)
     outcomes = [EpisodeOutcome() for _ in index]
     alive = np.ones(len(index), dtype=bool)
     n_steps = int(np.ceil(library.duration_s(index).max() / CONTROL_DT_S))
@@ -105,9 +105,10 @@ def sustained_window(skill: str, ref: ReferenceSample, target_force_n: np.ndarra
                      t_s: float) -> np.ndarray:
     """Which environments are in their sustained-contact window at time ``t_s``: the reference holds the evaluated
     hands in contact at the full target force (after the ramp); for pickup, the final 2 s of holding."""
-    hands = EVALUATED_HANDS[skill]
+    hands = evaluated_hands(skill)
     at_target = np.all(ref.hand_in_contact[:, hands], axis=1) & np.all(
         np.abs(ref.contact_force_n[:, hands] - target_force_n[:, None]) < 1e-6, axis=1)
-    if skill == "box_pickup":
-        at_target &= t_s >= duration_s - PICKUP_HOLD_WINDOW_S
+    scored_last_s = get_skill(skill).force_scored_last_s
+    if scored_last_s is not None:
+        at_target &= t_s >= duration_s - scored_last_s
     return at_target

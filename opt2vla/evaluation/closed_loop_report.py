@@ -25,7 +25,7 @@ from opt2vla.evaluation.protocol import (  # noqa: E402
 )
 from opt2vla.evaluation.report import SKILL_TITLES  # noqa: E402
 from opt2vla.evaluation.score import palm_error_series, palm_force_series  # noqa: E402
-from opt2vla.skills.success import EVALUATED_HANDS  # noqa: E402
+from opt2vla.skills.success import evaluated_hands  # noqa: E402
 
 Scores = dict[str, dict[str, dict[str, list[EpisodeScore]]]]
 PAPER_C7_JOINT = {"box_pickup": 0.767, "shelf_push": 0.70, "wipe": 1.0, "overall": 0.822}
@@ -194,7 +194,7 @@ def plot_tracking_diagnostics(files: dict[str, dict[str, Path]], row: str, start
     """One episode per skill and prompt: the issued vs the measured palm force of the evaluated hands over time."""
     def draw(ax: plt.Axes, skill: str, path: Path) -> None:
         t_s, measured, issued, _ = palm_force_series(path)
-        for hand in EVALUATED_HANDS[skill]:
+        for hand in evaluated_hands(skill):
             ax.plot(t_s, issued[:, hand], lw=1.0, ls="--", label=f"issued ({_side(hand)})")
             ax.plot(t_s, measured[:, hand], lw=0.8, label=f"measured ({_side(hand)})")
 
@@ -207,7 +207,7 @@ def plot_palm_errors(files: dict[str, dict[str, Path]], row: str, start_s: float
     issued target) per axis of the base-relative reset-heading frame."""
     def draw(ax: plt.Axes, skill: str, path: Path) -> None:
         t_s, error = palm_error_series(path)
-        for hand in EVALUATED_HANDS[skill]:
+        for hand in evaluated_hands(skill):
             for axis, name in enumerate("xyz"):
                 ax.plot(t_s, 100 * error[:, hand, axis], lw=0.8, ls="-" if hand == 1 else "--",
                         label=f"{_side(hand)} {name}")

@@ -15,7 +15,7 @@ from typing import Literal
 import numpy as np
 
 from opt2vla.sim.batched import CONTROL_DT_S
-from opt2vla.skills.success import EVALUATED_HANDS, trace_success
+from opt2vla.skills.success import evaluated_hands, trace_success
 from schemas.dataset import SCORING_BANDS
 
 ACTIVE_FORCE_N = 0.5
@@ -153,7 +153,7 @@ def _first_unmet(task: bool, band: bool, mean_force: bool) -> Gate | None:
 def score_episode(trace: EpisodeTrace) -> EpisodeScore:
     """The task gate over the attempt intervals and both force gates on the union of the windows, each evaluated
     hand separately (all must pass); no window fails every gate."""
-    hands = tuple(EVALUATED_HANDS[trace.skill])
+    hands = tuple(evaluated_hands(trace.skill))
     issued = np.asarray(trace.issued_force_n, dtype=float)
     measured = np.asarray(trace.measured_force_n, dtype=float)
     windows = command_windows(issued[:, hands].max(axis=1), trace.dt_s)

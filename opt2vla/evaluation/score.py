@@ -26,7 +26,8 @@ from opt2vla.control.rollout import sustained_window
 from opt2vla.dataset.mcap_log import LOG_EPOCH_NS, PALMS
 from opt2vla.dataset.mcap_metadata import read_episode_metadata
 from opt2vla.robot import g1_constants as g1
-from opt2vla.skills.success import EVALUATED_HANDS
+from opt2vla.skills import skill_names
+from opt2vla.skills.success import evaluated_hands
 
 PALM_FORCE_TOPIC = "/palm_force"
 CONFIDENCE = 0.95
@@ -100,8 +101,8 @@ def read_palm_force(path: Path) -> PalmForceLog:
     for key in ("skill", "target_force_n"):
         if key not in metadata:
             raise ScoreInputError(f"{path}: the episode metadata has no {key!r}")
-    if metadata["skill"] not in EVALUATED_HANDS:
-        raise ScoreInputError(f"{path}: unknown skill {metadata['skill']!r} (allowed: {', '.join(EVALUATED_HANDS)})")
+    if metadata["skill"] not in skill_names():
+        raise ScoreInputError(f"{path}: unknown skill {metadata['skill']!r} (allowed: {', '.join(skill_names())})")
     return PalmForceLog(path=path, skill=metadata["skill"], target_force_n=float(metadata["target_force_n"]),
                         t_s=t_s, measured_n=measured, reference_n=reference)
 
@@ -146,7 +147,7 @@ def force_metrics(logs: Sequence[PalmForceLog], seed: int = 0, resamples: int = 
     skills = {log.skill for log in logs}
     if len(skills) != 1:
         raise ValueError(f"force metrics are per skill, got {sorted(skills)}")
-    hands = EVALUATED_HANDS[logs[0].skill]
+    hands = evaluated_hands(logs[0].skill)
     abs_sum, count, reference_mean, measured_mean = [], [], [], []
     for log in logs:
         mask = sustained_mask(log)

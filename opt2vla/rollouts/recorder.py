@@ -25,7 +25,8 @@ from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.robot import g1_constants as g1
 from opt2vla.sim.batched import CONTROL_DT_S, BatchedSim, Sensing
 from opt2vla.sim.render import CameraRenderer
-from opt2vla.skills.success import CONTACT_THRESHOLD_N, OBJECT_BODY
+from opt2vla.skills import get_skill
+from opt2vla.skills.success import CONTACT_THRESHOLD_N
 from schemas.control import ControlEnvConfig, Variant
 from schemas.dataset import DATASET_FPS, band_of, prompt
 
@@ -136,7 +137,8 @@ def record_batch(skill: str, library: ReferenceLibrary, act: Actor, specs: list[
                            trajectories=trajectories, scene_overrides=[{"appearance": s.appearance} for s in specs])
     model = env.sim.model
     robot_bodies = robot_body_ids(model)
-    box_body = model.body(OBJECT_BODY[skill]).id if skill in OBJECT_BODY else None
+    object_body = get_skill(skill).object_body
+    box_body = None if object_body is None else model.body(object_body).id
     logs: list[dict[str, list]] = [dict() for _ in specs]
     frames: list[dict[str, list]] = [dict() for _ in specs]
     jpegs: list[list[tuple[float, bytes]]] = [[] for _ in specs]

@@ -6,8 +6,18 @@ import mujoco
 import numpy as np
 
 from opt2vla.geometry import box_corners
-from opt2vla.skills.scene import SCENE_CONTYPE, FieldAccess, Skill, add_static_box
-from schemas.skills import NOMINAL_PICKUP_TABLE_HEIGHT_M, PICKUP_APPEARANCES, BoxPickupParams
+from opt2vla.skills.scene import (
+    SCENE_CONTYPE,
+    TABLE_HEIGHT_JITTER_M,
+    FieldAccess,
+    SceneGroup,
+    Skill,
+    add_static_box,
+    box_offset_variation,
+    register_skill,
+)
+from schemas.skills import NOMINAL_PICKUP_TABLE_HEIGHT_M, PICKUP_APPEARANCES, PICKUP_BOX_MASSES_KG, BoxPickupParams
+from schemas.to_generation import PICKUP_MIN_FORCE_N, BoxPickupGrid
 
 TABLE_X_M = 0.50
 TABLE_TOP_HALF_M = (0.25, 0.40, 0.02)
@@ -38,10 +48,14 @@ def set_table_height(skill: Skill, field: FieldAccess, x_m: float, height_m: flo
         field("geom_pos")[gid, 2] = -2 * top_half_z - leg_half
 
 
+@register_skill
 class BoxPickup(Skill):
     name = "box_pickup"
     params_type = BoxPickupParams
     appearances = PICKUP_APPEARANCES
+    evaluated_hands = (0, 1)
+    object_body = "pickup_box"
+    force_scored_last_s = 2.0  # the hold after the lift
 
     def add_objects(self, spec: mujoco.MjSpec) -> None:
         add_table(spec, TABLE_X_M, NOMINAL_PICKUP_TABLE_HEIGHT_M, TABLE_TOP_HALF_M)
@@ -62,6 +76,25 @@ class BoxPickup(Skill):
         xy = BOX_NOMINAL_XY_M + [params.box_offset_x_m, params.box_offset_y_m]
         self.set_free_body_pose(field, "pickup_box", np.array([*xy, params.table_height_m + BOX_HALF_M[2]]))
         self.set_body_mass(field, "pickup_box", params.box_mass_kg)
+
+    def success(self, scene: dict, ee_pos: np.ndarray, palm_force_n: np.ndarray,
+                object_pose: np.ndarray | None) -> bool:
+        return box_pickup_success(object_pose[:, :3], object_pose[:, 3:], scene["table_height_m"])
+
+    def grid_groups(self, grid: BoxPickupGrid) -> list[SceneGroup]:
+        """Each mass with only the forces its grip can carry (the paper's per-mass range)."""
+        groups = []
+        for mass in grid.masses_kg:
+            forces = tuple(sorted(f for f in grid.forces_n if f >= PICKUP_MIN_FORCE_N.get(mass, 0.0)))
+            if forces:
+                groups += [SceneGroup(BoxPickupParams(box_mass_kg=mass, box_offset_x_m=dx, box_offset_y_m=dy), forces)
+                           for dx, dy in grid.box_offsets_m]
+        return groups
+
+    def sample_variation(self, rng: np.random.Generator) -> dict[str, object]:
+        return box_offset_variation(rng) | {
+                "table_height_m": NOMINAL_PICKUP_TABLE_HEIGHT_M + rng.uniform(-1, 1) * TABLE_HEIGHT_JITTER_M,
+                "box_mass_kg": float(rng.choice(PICKUP_BOX_MASSES_KG))}
 
 
 def box_pickup_success(

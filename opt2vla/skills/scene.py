@@ -8,6 +8,7 @@ import copy
 import functools
 from abc import ABC, abstractmethod
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import ClassVar
 
 import mujoco
@@ -20,7 +21,18 @@ from opt2vla.skills.appearance import COLOURS, add_materials, material_name
 FieldAccess = Callable[[str], np.ndarray]
 """Returns the writable array of a model field (``MjModel`` attribute name) for one simulation."""
 OVERVIEW_CAMERA = "overview"
+CONTACT_THRESHOLD_N = 0.5
+"""A palm touches when its normal force exceeds this (the appendix's contact test)."""
+TABLE_HEIGHT_JITTER_M = 0.01
+BOX_PLACEMENT_JITTER_M = 0.03
+"""The scene variation around the nominal scenes: tabletop height +-1 cm, box placement +-3 cm."""
 SCENE_CONTYPE = robot.SCENE_COLLISION_BITS
+
+
+def box_offset_variation(rng: np.random.Generator) -> dict[str, float]:
+    """A box placed within +-3 cm of its nominal spot in x and y."""
+    return {"box_offset_x_m": float(rng.uniform(-1, 1) * BOX_PLACEMENT_JITTER_M),
+            "box_offset_y_m": float(rng.uniform(-1, 1) * BOX_PLACEMENT_JITTER_M)}
 
 
 def model_fields(model: mujoco.MjModel) -> FieldAccess:
@@ -66,12 +78,29 @@ def base_scene_spec() -> mujoco.MjSpec:
     return spec
 
 
+@dataclass(frozen=True)
+class SceneGroup:
+    """The cases of a TO grid that share one scene: solved in order of force, each warm-starting the next."""
+
+    scene: BaseModel
+    forces_n: tuple[float, ...]
+    stroke_angle_deg: float = 0.0  # a wipe plan's stroke direction (the other plans have none)
+
+
 class Skill(ABC):
-    """A manipulation skill: its scene (built once, parameters applied to model fields) and its success test."""
+    """A manipulation skill: everything that differs per skill below the TO plans and the controllers: its scene
+    (built once, parameters applied to model fields), its scene variation, the hands it scores and its success test.
+    A new skill subclasses this in one module and registers itself with :func:`register_skill`."""
 
     name: ClassVar[str]
     params_type: ClassVar[type[BaseModel]]
     appearances: ClassVar[tuple]
+    evaluated_hands: ClassVar[tuple[int, ...]]
+    """The hands whose contact force is scored and whose task the success test reads (0 left, 1 right)."""
+    object_body: ClassVar[str | None] = None
+    """The free body whose pose the success test reads (None: the task moves no object)."""
+    force_scored_last_s: ClassVar[float | None] = None
+    """Force is scored only over the reference's last seconds (pickup: the hold); None: wherever it is held."""
 
     @abstractmethod
     def add_objects(self, spec: mujoco.MjSpec) -> None:
@@ -80,6 +109,20 @@ class Skill(ABC):
     @abstractmethod
     def apply(self, params: BaseModel, field: FieldAccess) -> None:
         """Write one parameter set into model fields (body placement, masses, materials)."""
+
+    @abstractmethod
+    def success(self, scene: dict, ee_pos: np.ndarray, palm_force_n: np.ndarray,
+                object_pose: np.ndarray | None) -> bool:
+        """The appendix's success test on a non-empty trace: ``ee_pos`` (T, 4, 3) world (palms, then feet),
+        ``palm_force_n`` (T, 2), ``object_pose`` (T, 7) position + w, x, y, z quaternion of :attr:`object_body`."""
+
+    @abstractmethod
+    def grid_groups(self, grid: BaseModel) -> list[SceneGroup]:
+        """The scenes of this skill's TO grid (``schemas.to_generation``), each with its forces in order."""
+
+    @abstractmethod
+    def sample_variation(self, rng: np.random.Generator) -> dict[str, object]:
+        """Scene parameters other than the appearance, drawn around the nominal scene (the paper's variation)."""
 
     def appearance_names(self) -> set[str]:
         names: set[str] = set()
@@ -132,3 +175,16 @@ class Skill(ABC):
         nominal = model.body_mass[bid]
         field("body_mass")[bid] = mass_kg
         field("body_inertia")[bid] = model.body_inertia[bid] * (mass_kg / nominal)
+
+
+_REGISTERED: dict[str, type[Skill]] = {}
+
+
+def register_skill(skill: type[Skill]) -> type[Skill]:
+    """Class decorator: make ``skill`` known to :func:`opt2vla.skills.get_skill` under its ``name``."""
+    _REGISTERED[skill.name] = skill
+    return skill
+
+
+def registered_skills() -> dict[str, type[Skill]]:
+    return dict(_REGISTERED)

@@ -9,8 +9,17 @@ import mujoco
 import numpy as np
 
 from opt2vla.geometry import box_corners
-from opt2vla.skills.scene import SCENE_CONTYPE, FieldAccess, Skill, add_static_box
+from opt2vla.skills.scene import (
+    SCENE_CONTYPE,
+    FieldAccess,
+    SceneGroup,
+    Skill,
+    add_static_box,
+    box_offset_variation,
+    register_skill,
+)
 from schemas.skills import SHELF_APPEARANCES, ShelfPushParams
+from schemas.to_generation import ShelfPushGrid
 
 SHELF_X_M = 0.45
 SHELF_HALF_DEPTH_M = 0.20
@@ -42,10 +51,13 @@ RIGHT_WALL = Wall(
 )
 
 
+@register_skill
 class ShelfPush(Skill):
     name = "shelf_push"
     params_type = ShelfPushParams
     appearances = SHELF_APPEARANCES
+    evaluated_hands = (1,)
+    object_body = "shelf_box"
 
     def add_objects(self, spec: mujoco.MjSpec) -> None:
         shelf = spec.worldbody.add_body(name="shelf", pos=[SHELF_X_M, 0.0, 0.0])
@@ -72,6 +84,17 @@ class ShelfPush(Skill):
         xy = BOX_NOMINAL_XY_M + [params.box_offset_x_m, params.box_offset_y_m]
         self.set_free_body_pose(field, "shelf_box", np.array([*xy, BOARD_TOP_Z_M + BOX_HALF_M[2]]))
         self.set_body_mass(field, "shelf_box", params.box_mass_kg)
+
+    def success(self, scene: dict, ee_pos: np.ndarray, palm_force_n: np.ndarray,
+                object_pose: np.ndarray | None) -> bool:
+        return shelf_push_success(object_pose[:, :3], object_pose[:, 3:])
+
+    def grid_groups(self, grid: ShelfPushGrid) -> list[SceneGroup]:
+        return [SceneGroup(ShelfPushParams(box_offset_x_m=dx, box_offset_y_m=dy), tuple(sorted(grid.forces_n)))
+                for dx, dy in grid.box_offsets_m]
+
+    def sample_variation(self, rng: np.random.Generator) -> dict[str, object]:
+        return box_offset_variation(rng)
 
 
 def wall_gap_m(box_pos: np.ndarray, box_quat: np.ndarray, wall: Wall = RIGHT_WALL,

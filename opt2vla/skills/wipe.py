@@ -8,8 +8,16 @@ import mujoco
 import numpy as np
 
 from opt2vla.skills.box_pickup import TABLE_GEOMS, add_table, set_table_height
-from opt2vla.skills.scene import FieldAccess, Skill
+from opt2vla.skills.scene import (
+    CONTACT_THRESHOLD_N,
+    TABLE_HEIGHT_JITTER_M,
+    FieldAccess,
+    SceneGroup,
+    Skill,
+    register_skill,
+)
 from schemas.skills import NOMINAL_WIPE_TABLE_HEIGHT_M, WIPE_APPEARANCES, WipeParams
+from schemas.to_generation import WipeGrid
 
 TABLE_X_M = 0.55
 TABLE_TOP_HALF_M = (0.30, 0.45, 0.02)
@@ -23,10 +31,12 @@ set-point controllers stick and slip: the palm loses contact, strokes split into
 the teacher at mu = 0.1 and 0.3, README)."""
 
 
+@register_skill
 class Wipe(Skill):
     name = "wipe"
     params_type = WipeParams
     appearances = WIPE_APPEARANCES
+    evaluated_hands = (1,)
 
     def add_objects(self, spec: mujoco.MjSpec) -> None:
         add_table(spec, TABLE_X_M, NOMINAL_WIPE_TABLE_HEIGHT_M, TABLE_TOP_HALF_M)
@@ -37,6 +47,19 @@ class Wipe(Skill):
     def apply(self, params: WipeParams, field: FieldAccess) -> None:
         self.set_material(field, TABLE_GEOMS, WIPE_APPEARANCES[params.appearance])
         set_table_height(self, field, TABLE_X_M, params.table_height_m, TABLE_TOP_HALF_M[2])
+
+    def success(self, scene: dict, ee_pos: np.ndarray, palm_force_n: np.ndarray,
+                object_pose: np.ndarray | None) -> bool:
+        hand = self.evaluated_hands[0]
+        return wipe_success(ee_pos[:, hand, :2], palm_force_n[:, hand] > CONTACT_THRESHOLD_N)
+
+    def grid_groups(self, grid: WipeGrid) -> list[SceneGroup]:
+        forces = tuple(sorted(grid.forces_n))
+        return [SceneGroup(WipeParams(table_height_m=height), forces, angle)
+                for height in grid.table_heights_m for angle in grid.stroke_angles_deg]
+
+    def sample_variation(self, rng: np.random.Generator) -> dict[str, object]:
+        return {"table_height_m": NOMINAL_WIPE_TABLE_HEIGHT_M + rng.uniform(-1, 1) * TABLE_HEIGHT_JITTER_M}
 
 
 @dataclass(frozen=True)

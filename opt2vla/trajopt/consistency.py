@@ -4,29 +4,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from opt2vla.skills import box_pickup, get_skill, shelf_push, wipe
+from opt2vla.skills import get_skill
 from opt2vla.trajopt.library import Case, solve_group
 from opt2vla.trajopt.replay import Replay, replay
 from schemas.trajopt import TrajOptConfig
 
-HANDS_OF_SKILL = {"wipe": [1], "shelf_push": [1], "box_pickup": [0, 1]}
 FINAL_WINDOW_S = 2.0
 
 
 def skill_success(skill: str, scene, result: Replay) -> bool:
-    data = result.data
-    if skill == "box_pickup":
-        box = data.body("pickup_box")
-        return box_pickup_success_now(box.xpos, box.xquat, scene.table_height_m)
-    if skill == "shelf_push":
-        box = data.body("shelf_box")
-        return shelf_push.shelf_push_success(box.xpos[None], box.xquat[None])
-    in_contact = result.palm_force_n[:, 1] > 0.0
-    return wipe.wipe_success(result.palm_pos[:, 1, :2], in_contact)
-
-
-def box_pickup_success_now(pos: np.ndarray, quat: np.ndarray, table_top_z_m: float) -> bool:
-    return box_pickup.box_pickup_success(pos[None], quat[None], table_top_z_m)
+    """The skill's success test on the replayed palm trace and the object's final pose."""
+    sk = get_skill(skill)
+    pose = None
+    if sk.object_body is not None:
+        body = result.data.body(sk.object_body)
+        pose = np.concatenate([body.xpos, body.xquat])[None]
+    return sk.success(scene.model_dump(), result.palm_pos, result.palm_force_n, pose)
 
 
 def replay_summary(skill: str, force_n: float, config: TrajOptConfig | None = None) -> dict:
@@ -35,7 +28,7 @@ def replay_summary(skill: str, force_n: float, config: TrajOptConfig | None = No
     ((_, trajectory),) = solve_group([case], config or TrajOptConfig())
     result = replay(skill, case.scene, trajectory)
     window = result.t_s > result.t_s[-1] - FINAL_WINDOW_S
-    hands = HANDS_OF_SKILL[skill]
+    hands = list(sk.evaluated_hands)
     measured = result.palm_force_n[window][:, hands]
     return {
         "skill": skill,

@@ -8,19 +8,19 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 import pyarrow as pa
 from pydantic import BaseModel
 
+from opt2vla.skills import get_skill
 from opt2vla.trajopt import plans
-from opt2vla.trajopt.robot import trajopt_robot
+from opt2vla.trajopt.robot import TrajOptRobot, trajopt_robot
 from opt2vla.trajopt.solve import Trajectory, solve_plan
-from schemas.skills import BoxPickupParams, ShelfPushParams, WipeParams
 from schemas.tables import KNOT_SCHEMA, STATS_SCHEMA
-from schemas.to_generation import PICKUP_MIN_FORCE_N, ToGenerationConfig
+from schemas.to_generation import ToGenerationConfig
 from schemas.trajopt import TrajOptConfig
 
 
@@ -41,36 +41,21 @@ class Case:
         return f"{self.skill}-{hashlib.sha256(key.encode()).hexdigest()[:12]}"
 
     def phases(self) -> list:
-        robot = trajopt_robot()
-        if self.skill == "wipe":
-            return plans.wipe_plan(robot, self.scene, self.force_n, self.stroke_angle_deg)
-        if self.skill == "shelf_push":
-            return plans.shelf_plan(robot, self.scene, self.force_n)
-        return plans.pickup_plan(robot, self.scene, self.force_n)
+        return PLANS[self.skill](trajopt_robot(), self)
+
+
+PLANS: dict[str, Callable[[TrajOptRobot, Case], list]] = {
+    "wipe": lambda robot, case: plans.wipe_plan(robot, case.scene, case.force_n, case.stroke_angle_deg),
+    "shelf_push": lambda robot, case: plans.shelf_plan(robot, case.scene, case.force_n),
+    "box_pickup": lambda robot, case: plans.pickup_plan(robot, case.scene, case.force_n),
+}
+"""Each skill's TO plan (``plans.py``): the one place the trajectory optimization knows a skill by name."""
 
 
 def case_groups(config: ToGenerationConfig) -> list[list[Case]]:
-    """The grid as groups of cases sharing a scene, each sorted by force."""
-    grid, skill = config.grid, config.skill
-    groups: list[list[Case]] = []
-    if skill == "wipe":
-        for height in grid.table_heights_m:
-            for angle in grid.stroke_angles_deg:
-                scene = WipeParams(table_height_m=height)
-                groups.append([Case(skill, scene, f, angle) for f in sorted(grid.forces_n)])
-    elif skill == "shelf_push":
-        for dx, dy in grid.box_offsets_m:
-            scene = ShelfPushParams(box_offset_x_m=dx, box_offset_y_m=dy)
-            groups.append([Case(skill, scene, f) for f in sorted(grid.forces_n)])
-    else:
-        for mass in grid.masses_kg:
-            least = PICKUP_MIN_FORCE_N.get(mass, 0.0)
-            for dx, dy in grid.box_offsets_m:
-                scene = BoxPickupParams(box_mass_kg=mass, box_offset_x_m=dx, box_offset_y_m=dy)
-                forces = sorted(f for f in grid.forces_n if f >= least)
-                if forces:
-                    groups.append([Case(skill, scene, f) for f in forces])
-    return groups
+    """The grid as groups of cases sharing a scene, each sorted by force (``Skill.grid_groups``)."""
+    return [[Case(config.skill, group.scene, f, group.stroke_angle_deg) for f in group.forces_n]
+            for group in get_skill(config.skill).grid_groups(config.grid)]
 
 
 def solve_group(cases: list[Case], solver: TrajOptConfig) -> list[tuple[Case, Trajectory]]:

@@ -13,10 +13,9 @@ import numpy as np  # noqa: E402
 import pyarrow as pa  # noqa: E402
 
 from opt2vla.robot import g1_constants as g1  # noqa: E402
+from opt2vla.skills.success import evaluated_hands  # noqa: E402
 from opt2vla.trajopt.library import summary_stats  # noqa: E402
 from opt2vla.trajopt.robot import trajopt_robot  # noqa: E402
-
-HAND_OF_SKILL = {"wipe": [1], "shelf_push": [1], "box_pickup": [0, 1]}
 
 
 def plot_library(skill: str, knots: pa.Table, out: Path) -> Path:
@@ -33,7 +32,7 @@ def plot_library(skill: str, knots: pa.Table, out: Path) -> Path:
     for tid in dict.fromkeys(ids):
         rows = ids == tid
         colour = cmap(target[rows][0] / 20.0)
-        for hand in HAND_OF_SKILL[skill]:
+        for hand in evaluated_hands(skill):
             ax_force.plot(t[rows], ref[rows, hand], color=colour, lw=2.5, alpha=0.35)
             ax_force.plot(t[rows], force[rows, hand], color=colour, lw=0.9, ls="--")
     ax_force.set(xlabel="time (s)", ylabel="hand normal force (N)",

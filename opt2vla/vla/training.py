@@ -23,7 +23,7 @@ import torch  # noqa: E402
 
 from opt2vla import progress  # noqa: E402
 from opt2vla.evaluation.protocol import in_prompt_band  # noqa: E402
-from opt2vla.skills.success import CONTACT_THRESHOLD_N, EVALUATED_HANDS  # noqa: E402
+from opt2vla.skills.success import CONTACT_THRESHOLD_N, evaluated_hands  # noqa: E402
 from opt2vla.vla.features import ReleaseFeatures  # noqa: E402
 from opt2vla.vla.policy import Opt2VlaConfig, Opt2VlaPolicy  # noqa: E402
 from opt2vla.vla.samples import ReleaseTable, make_batch, split_episodes  # noqa: E402
@@ -114,7 +114,7 @@ def offline_metrics(policy: Opt2VlaPolicy, table: ReleaseTable, batch_of: Batche
         predicted = policy.predict_action_chunk(batch_of(rows))[:, 0].numpy()
         true = table.action[rows]
         record = by_index[int(episode)]
-        hands = EVALUATED_HANDS[record["skill"]]
+        hands = evaluated_hands(record["skill"])
         ee_error, force_error = _first_step_errors(predicted, true, hands)
         ee_errors.append(ee_error)
         force_errors.append(force_error)

@@ -1,7 +1,7 @@
 """Exploration, not a factory command: train one FCT student as ``opt2vla stage fct`` does, with some settings
 changed, and after each DAgger round score it on every library trajectory (seed 0, the evaluation's reset noise):
 task success, force bias and MAE, the longest wipe stroke and the strokes per episode. Writes
-``.runs/s22/<TAG>/rounds.json`` and each round's actor.
+``.runs/dagger_rounds/<TAG>/rounds.json`` and each round's actor.
 
     TAG=nocarry CARRY=0 OMP_NUM_THREADS=1 .venv/bin/python results/explorations/dagger_rounds.py
 
@@ -23,7 +23,7 @@ from opt2vla.control import teacher, training
 from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.rollout import run_first_episodes
 from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
-from opt2vla.skills.success import CONTACT_THRESHOLD_N, EVALUATED_HANDS
+from opt2vla.skills.success import CONTACT_THRESHOLD_N, evaluated_hands
 from opt2vla.skills.wipe import wipe_strokes
 from schemas.control import ControlEnvConfig, Variant
 from schemas.presets import get_preset
@@ -59,9 +59,9 @@ settings = preset.fct_training.model_copy(
 )
 print(tag, settings, gains, flush=True)
 lib = load_library(existing_library(preset.to_generation[skill], ".factory/store"))
-out = Path(f".runs/s22/{tag}")
+out = Path(f".runs/dagger_rounds/{tag}")
 out.mkdir(parents=True, exist_ok=True)
-hand = EVALUATED_HANDS[skill][0]
+hand = evaluated_hands(skill)[0]
 
 
 def act_with(actor):
