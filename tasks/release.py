@@ -19,14 +19,15 @@ from opt2vla.dataset.lerobot_writer import aggregate
 from opt2vla.dataset.mcap_log import relabel_episode_mcap
 from opt2vla.dataset.mcap_metadata import release_metadata
 from opt2vla.dataset.quality import release_quality
-from opt2vla.provenance import RELEASE_PACKAGES, code_version
+from opt2vla.provenance import RELEASE_PACKAGES
 from opt2vla.robot.model import asset_dir
 from opt2vla.rollouts.shard import LAYOUT, mcap_name
 from schemas.artifacts import ArtifactRef
 from schemas.dataset import ReleaseConfig
-from storage import artifact_digest, fetch_artifact, find_artifact, open_store, write_artifact
+from storage import fetch_artifact, open_store
 from storage.releases import RELEASE_STAGE, download_and_load, list_releases, publish_release
 from tasks.quiet import quiet_media_and_progress
+from tasks.stage import StageArtifact
 
 CONTROLLER_FILES = ("policy.pt", "policy.onnx", "checkpoint.pt")
 
@@ -38,9 +39,9 @@ def _upstream(shards: dict[str, list[ArtifactRef]], libraries: dict[str, Artifac
         f"fct_training/{s}": r.digest for s, r in controllers.items()}
 
 
-def release_digest(config: ReleaseConfig, shards, libraries, controllers) -> str:
-    return artifact_digest(RELEASE_STAGE, code_version(*RELEASE_PACKAGES), config.model_dump(mode="json"),
-                           _upstream(shards, libraries, controllers))
+def release_artifact(config: ReleaseConfig, shards, libraries, controllers) -> StageArtifact:
+    return StageArtifact(RELEASE_STAGE, RELEASE_PACKAGES, config.model_dump(mode="json"),
+                         _upstream(shards, libraries, controllers))
 
 
 def _next_version(store, name: str) -> str:
@@ -58,17 +59,19 @@ def build_release(config: ReleaseConfig, preset: str, seed: int, shards: dict[st
     instead (and dill found no globals)."""
     quiet_media_and_progress()
     store = open_store(store_url)
-    digest = release_digest(config, shards, libraries, controllers)
-    published = [r for r in list_releases(store, config.name) if r["digest"] == digest]
+    artifact = release_artifact(config, shards, libraries, controllers)
+    published = [r for r in list_releases(store, config.name) if r["digest"] == artifact.digest]
     if published and version in (None, published[-1]["version"]):
         progress.step(f"release {config.name}@{published[-1]['version']} already holds these inputs")
         return published[-1]
-    if find_artifact(store, RELEASE_STAGE, digest) is None:
+    built = artifact.existing(store_url)
+    if built is None:
         with tempfile.TemporaryDirectory(prefix="release_") as tmp:
-            summary = _build(Path(tmp), config, preset, seed, shards, libraries, controllers, store, digest)
+            summary = _build(Path(tmp), config, preset, seed, shards, libraries, controllers, store_url, artifact)
     else:
-        summary = find_artifact(store, RELEASE_STAGE, digest)["summary"]
-    record = publish_release(store, config.name, version or _next_version(store, config.name), digest, summary)
+        summary = built.summary
+    record = publish_release(store, config.name, version or _next_version(store, config.name), artifact.digest,
+                             summary)
     create_markdown_artifact(release_markdown(record, store_url),
                              key=f"release-{config.name.replace('_', '-').replace('.', '-')}")
     return record
@@ -86,8 +89,9 @@ def release_markdown(record: dict, store_url: str) -> str:
             f"Download: `{download}`\n\nLoad: `{load}`\n")
 
 
-def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, libraries, controllers, store,
-           digest: str) -> dict:
+def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, libraries, controllers,
+           store_url: str, artifact: StageArtifact) -> dict:
+    store = open_store(store_url)
     out = tmp / "release"
     repo_id = f"opt2vla/{config.name}"
     roots, episodes = [], []
@@ -122,8 +126,8 @@ def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, lib
     (out / "meta" / "episodes.jsonl").write_text("".join(json.dumps(e) + "\n" for e in episodes))
     quality = release_quality(attempts)
     (out / "meta" / "quality.json").write_text(json.dumps(quality, indent=1))
-    provenance = {"code_version": code_version(*RELEASE_PACKAGES), "preset": preset, "seed": seed,
-                  "digests": _upstream(shards, libraries, controllers), "gr00t_validation": validation}
+    provenance = {"code_version": artifact.code_version, "preset": preset, "seed": seed,
+                  "digests": artifact.upstream, "gr00t_validation": validation}
     (out / "provenance").mkdir()
     (out / "provenance" / "provenance.json").write_text(json.dumps(provenance, indent=1))
     for skill, ref in libraries.items():
@@ -140,9 +144,7 @@ def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, lib
                "yield": {skill: q["yield"] for skill, q in quality["skills"].items()},
                "fall_rate": sum(e["fell"] for e in episodes) / len(episodes),
                "bytes": sum(p.stat().st_size for p in out.rglob("*") if p.is_file())}
-    with write_artifact(store, stage=RELEASE_STAGE, code_version=code_version(*RELEASE_PACKAGES),
-                        config=config.model_dump(mode="json"), seed=seed,
-                        upstream=_upstream(shards, libraries, controllers), digest=digest) as writer:
+    with artifact.writer(store_url, seed) as writer:
         for path in sorted(p for p in out.rglob("*") if p.is_file()):
             writer.add_file(path.relative_to(out).as_posix(), path)
         writer.summary.update(summary)

@@ -14,40 +14,32 @@ from prefect import task
 from prefect.cache_policies import NO_CACHE
 
 from opt2vla.control.rollout import policy_actor, teacher_actor
-from opt2vla.provenance import ROLLOUT_PACKAGES, code_version
+from opt2vla.provenance import ROLLOUT_PACKAGES
 from opt2vla.rollouts.recorder import EpisodeSpec
 from opt2vla.rollouts.shard import record_shard
 from schemas.artifacts import ArtifactRef
 from schemas.dataset import RolloutConfig
-from storage import artifact_digest, find_artifact, open_store, write_artifact
+from storage import open_store
 from tasks.quiet import quiet_media_and_progress
+from tasks.stage import StageArtifact
 from tasks.to_generation import load_library
 
 STAGE = "rollouts"
 
 
-def _config(skill: str, shard: int, specs: list[EpisodeSpec], config: RolloutConfig) -> dict:
-    return {"skill": skill, "shard": shard, "episodes": [vars(s) for s in specs],
-            "simulations_per_batch": config.simulations_per_batch, "seed": config.seed,
-            "max_attempts": config.max_attempts, "recorder": config.recorder}
-
-
-def _upstream(library: ArtifactRef, controller: ArtifactRef) -> dict[str, str]:
-    return {"to_generation": library.digest, "fct_training": controller.digest}
-
-
-def shard_digest(skill: str, shard: int, specs: list[EpisodeSpec], config: RolloutConfig, library: ArtifactRef,
-                 controller: ArtifactRef) -> str:
-    return artifact_digest(STAGE, code_version(*ROLLOUT_PACKAGES), _config(skill, shard, specs, config),
-                           _upstream(library, controller))
+def shard_artifact(skill: str, shard: int, specs: list[EpisodeSpec], config: RolloutConfig, library: ArtifactRef,
+                   controller: ArtifactRef) -> StageArtifact:
+    return StageArtifact(
+        STAGE, ROLLOUT_PACKAGES,
+        {"skill": skill, "shard": shard, "episodes": [vars(s) for s in specs],
+         "simulations_per_batch": config.simulations_per_batch, "seed": config.seed,
+         "max_attempts": config.max_attempts, "recorder": config.recorder},
+        {"to_generation": library.digest, "fct_training": controller.digest})
 
 
 def existing_shard(skill: str, shard: int, specs: list[EpisodeSpec], config: RolloutConfig, library: ArtifactRef,
                    controller: ArtifactRef, store_url: str) -> ArtifactRef | None:
-    digest = shard_digest(skill, shard, specs, config, library, controller)
-    manifest = find_artifact(open_store(store_url), STAGE, digest)
-    return None if manifest is None else ArtifactRef(stage=STAGE, digest=digest, store_url=store_url,
-                                                     summary=manifest["summary"])
+    return shard_artifact(skill, shard, specs, config, library, controller).existing(store_url)
 
 
 @task(name="record-rollout-shard", cache_policy=NO_CACHE, persist_result=False,
@@ -56,7 +48,7 @@ def record_rollout_shard(skill: str, shard: int, specs: list[EpisodeSpec], confi
                          library: ArtifactRef, controller: ArtifactRef, store_url: str) -> ArtifactRef:
     quiet_media_and_progress()
     store = open_store(store_url)
-    digest = shard_digest(skill, shard, specs, config, library, controller)
+    artifact = shard_artifact(skill, shard, specs, config, library, controller)
     with tempfile.TemporaryDirectory(prefix="rollouts_") as tmp:
         folder = Path(tmp)
         store.get_file(f"{controller.key_prefix}policy.pt", folder / "inputs" / "policy.pt")
@@ -67,9 +59,7 @@ def record_rollout_shard(skill: str, shard: int, specs: list[EpisodeSpec], confi
             skill, shard, specs, references, act, config.simulations_per_batch, config.seed, folder / "shard",
             config.max_attempts, metadata={"recorder": config.recorder, "controller": controller.digest,
                                            "library": library.digest})
-        with write_artifact(store, stage=STAGE, code_version=code_version(*ROLLOUT_PACKAGES),
-                            config=_config(skill, shard, specs, config), seed=config.seed,
-                            upstream=_upstream(library, controller), digest=digest) as writer:
+        with artifact.writer(store_url, config.seed) as writer:
             for path in sorted(p for p in (folder / "shard").rglob("*") if p.is_file()):
                 writer.add_file(path.relative_to(folder / "shard").as_posix(), path)
             writer.summary.update({
@@ -77,4 +67,4 @@ def record_rollout_shard(skill: str, shard: int, specs: list[EpisodeSpec], confi
                 "attempts": len(attempts), "yield": len(summaries) / len(attempts),
                 "frames": sum(s["frames"] for s in summaries),
                 "fall_rate": sum(a["fell"] for a in attempts) / len(attempts)})
-    return ArtifactRef(stage=STAGE, digest=digest, store_url=store_url, summary=writer.manifest["summary"])
+    return artifact.ref(writer.manifest, store_url)

@@ -12,26 +12,25 @@ from prefect.artifacts import create_markdown_artifact
 from prefect.cache_policies import NO_CACHE
 
 from opt2vla.control.references import ReferenceLibrary
-from opt2vla.provenance import TO_GENERATION_PACKAGES, code_version
+from opt2vla.provenance import TO_GENERATION_PACKAGES
 from opt2vla.trajopt.library import Case, case_groups, solve_group, summary_stats, tables
 from opt2vla.trajopt.report import markdown_summary, plot_library
 from opt2vla.trajopt.solve import Trajectory
 from schemas.artifacts import ArtifactRef
 from schemas.to_generation import ToGenerationConfig
 from schemas.trajopt import TrajOptConfig
-from storage import artifact_digest, find_artifact, open_store, write_artifact
+from storage import open_store
+from tasks.stage import StageArtifact
 
 STAGE = "to_generation"
 
 
-def library_digest(config: ToGenerationConfig) -> str:
-    return artifact_digest(STAGE, code_version(*TO_GENERATION_PACKAGES), config.model_dump(mode="json"), {})
+def library_artifact(config: ToGenerationConfig) -> StageArtifact:
+    return StageArtifact(STAGE, TO_GENERATION_PACKAGES, config.model_dump(mode="json"))
 
 
 def existing_library(config: ToGenerationConfig, store_url: str) -> ArtifactRef | None:
-    manifest = find_artifact(open_store(store_url), STAGE, library_digest(config))
-    return None if manifest is None else ArtifactRef(stage=STAGE, digest=manifest["digest"], store_url=store_url,
-                                                     summary=manifest["summary"])
+    return library_artifact(config).existing(store_url)
 
 
 def load_library(ref: ArtifactRef) -> ReferenceLibrary:
@@ -55,23 +54,21 @@ def solve_trajectory_group(cases: list[Case], solver: TrajOptConfig) -> list[tup
 def publish_reference_library(config: ToGenerationConfig, groups: list[list[tuple[Case, Trajectory]]],
                               store_url: str, seed: int) -> ArtifactRef:
     """Write the library, stats, figure and summary as one artifact (atomic; the manifest is written last)."""
-    store = open_store(store_url)
     results = [r for group in groups for r in group]
     knots, stats = tables(results)
     summary = summary_stats(stats)
     report = markdown_summary(config.skill, stats)
-    digest = library_digest(config)
+    artifact = library_artifact(config)
     with tempfile.TemporaryDirectory(prefix="to_library_") as tmp:
         folder = Path(tmp)
         pq.write_table(knots, folder / "library.parquet", compression="zstd", use_dictionary=["skill", "phase"])
         pq.write_table(stats, folder / "stats.parquet", compression="zstd")
         plot_library(config.skill, knots, folder / "summary.png")
-        with write_artifact(store, stage=STAGE, code_version=code_version(*TO_GENERATION_PACKAGES),
-                            config=config.model_dump(mode="json"), seed=seed, digest=digest) as writer:
+        with artifact.writer(store_url, seed) as writer:
             for name in ("library.parquet", "stats.parquet", "summary.png"):
                 writer.add_file(name, folder / name)
             writer.add_bytes("summary.md", report.encode())
             writer.summary.update({"skill": config.skill, **summary})
     create_markdown_artifact(report, key=f"to-library-{config.skill.replace('_', '-')}",
-                             description=f"TO reference library {config.skill} {digest[:12]}")
-    return ArtifactRef(stage=STAGE, digest=digest, store_url=store_url, summary=writer.manifest["summary"])
+                             description=f"TO reference library {config.skill} {artifact.digest[:12]}")
+    return artifact.ref(writer.manifest, store_url)

@@ -9,13 +9,13 @@ from pathlib import Path
 
 from prefect import task
 
-from opt2vla import progress
-from opt2vla.provenance import VLA_FEATURES_PACKAGES, VLA_TRAINING_PACKAGES, code_version
+from opt2vla.provenance import VLA_FEATURES_PACKAGES, VLA_TRAINING_PACKAGES
 from opt2vla.vla.features import decode_frames, load_features
 from schemas.artifacts import ArtifactRef
 from schemas.vla import VlaModelConfig, VlaTrainingConfig, variant_spec
-from storage import artifact_digest, fetch_artifact, find_artifact, open_store, write_artifact
+from storage import fetch_artifact, open_store
 from storage.releases import pull_release
+from tasks.stage import StageArtifact
 
 FEATURES_STAGE = "vla_features"
 TRAINING_STAGE = "vla_training"
@@ -27,30 +27,17 @@ def _features_config(model: VlaModelConfig) -> dict:
     return model.model_dump(mode="json", include=FEATURE_FIELDS)
 
 
-def features_digest(release: dict, model: VlaModelConfig) -> str:
-    return artifact_digest(FEATURES_STAGE, code_version(*VLA_FEATURES_PACKAGES), _features_config(model),
-                           {"release": release["digest"]})
+def features_artifact(release: dict, model: VlaModelConfig) -> StageArtifact:
+    return StageArtifact(FEATURES_STAGE, VLA_FEATURES_PACKAGES, _features_config(model), {"release": release["digest"]})
 
 
 def _training_config(variant: str, config: VlaTrainingConfig) -> dict:
     return {"variant": variant, **config.model_dump(mode="json", exclude={"variants"})}
 
 
-def training_digest(variant: str, config: VlaTrainingConfig, release: dict, features: ArtifactRef) -> str:
-    return artifact_digest(TRAINING_STAGE, code_version(*VLA_TRAINING_PACKAGES), _training_config(variant, config),
-                           {"release": release["digest"], FEATURES_STAGE: features.digest})
-
-
-def _ref(stage: str, manifest: dict, store_url: str) -> ArtifactRef:
-    return ArtifactRef(stage=stage, digest=manifest["digest"], store_url=store_url, summary=manifest["summary"])
-
-
-def existing(stage: str, digest: str, store_url: str, announce: str | None = None) -> ArtifactRef | None:
-    """The stored artifact, if any; with ``announce``, a found one is reported as a cache hit of that name."""
-    manifest = find_artifact(open_store(store_url), stage, digest)
-    if manifest is not None and announce:
-        progress.step(f"{stage}: cache hit {digest[:12]} for {announce}")
-    return None if manifest is None else _ref(stage, manifest, store_url)
+def training_artifact(variant: str, config: VlaTrainingConfig, release: dict, features: ArtifactRef) -> StageArtifact:
+    return StageArtifact(TRAINING_STAGE, VLA_TRAINING_PACKAGES, _training_config(variant, config),
+                         {"release": release["digest"], FEATURES_STAGE: features.digest})
 
 
 def _pull(release: dict, store_url: str, dest: Path) -> Path:
@@ -64,23 +51,20 @@ def compute_release_features(release: dict, model: VlaModelConfig, store_url: st
     the release and the feature settings are unchanged)."""
     from opt2vla.vla.features import compute_features
 
-    digest = features_digest(release, model)
-    found = existing(FEATURES_STAGE, digest, store_url, announce=f"{release['name']}@{release['version']}")
+    artifact = features_artifact(release, model)
+    found = artifact.existing(store_url, announce=f"{release['name']}@{release['version']}")
     if found is not None:
         return found
-    store = open_store(store_url)
     with tempfile.TemporaryDirectory(prefix="vla_features_") as tmp:
         root = _pull(release, store_url, Path(tmp) / "release")
         out = compute_features(root / "lerobot", Path(tmp) / "features", model)
-        with write_artifact(store, stage=FEATURES_STAGE, code_version=code_version(*VLA_FEATURES_PACKAGES),
-                            config=_features_config(model), seed=seed, upstream={"release": release["digest"]},
-                            digest=digest) as writer:
+        with artifact.writer(store_url, seed) as writer:
             for path in sorted(out.iterdir()):
                 writer.add_file(path.name, path)
             writer.summary.update({"release": f"{release['name']}@{release['version']}",
                                    **{k: v for k, v in json.loads((out / "features.json").read_text()).items()
                                       if k == "frames"}})
-    return ArtifactRef(stage=FEATURES_STAGE, digest=digest, store_url=store_url, summary=writer.manifest["summary"])
+    return artifact.ref(writer.manifest, store_url)
 
 
 @task(name="vla-training", task_run_name="train VLA {variant}")
@@ -91,8 +75,8 @@ def train_vla(variant: str, config: VlaTrainingConfig, release: dict, features: 
     from opt2vla.vla.samples import load_release_table
     from opt2vla.vla.training import save_trained, train_variant
 
-    digest = training_digest(variant, config, release, features)
-    found = existing(TRAINING_STAGE, digest, store_url, announce=variant)
+    artifact = training_artifact(variant, config, release, features)
+    found = artifact.existing(store_url, announce=variant)
     if found is not None:
         return found
     store = open_store(store_url)
@@ -103,15 +87,12 @@ def train_vla(variant: str, config: VlaTrainingConfig, release: dict, features: 
             else None
         trained = train_variant(load_release_table(root), cached, variant, config, frames)
         out = save_trained(trained, variant, Path(tmp) / "out")
-        with write_artifact(store, stage=TRAINING_STAGE, code_version=code_version(*VLA_TRAINING_PACKAGES),
-                            config=_training_config(variant, config), seed=config.seed,
-                            upstream={"release": release["digest"], FEATURES_STAGE: features.digest},
-                            digest=digest) as writer:
+        with artifact.writer(store_url, config.seed) as writer:
             for path in sorted(p for p in out.rglob("*") if p.is_file()):
                 writer.add_file(path.relative_to(out).as_posix(), path)
             writer.summary.update({"variant": variant, "steps": config.steps,
                                    "final_flow_loss": trained.curves["flow_loss"][-1], **trained.offline})
-    return ArtifactRef(stage=TRAINING_STAGE, digest=digest, store_url=store_url, summary=writer.manifest["summary"])
+    return artifact.ref(writer.manifest, store_url)
 
 
 def trained_variant(preset_name: str, store_url: str, release: dict, variant: str) -> tuple[ArtifactRef, ArtifactRef]:
@@ -121,9 +102,8 @@ def trained_variant(preset_name: str, store_url: str, release: dict, variant: st
     from schemas.presets import get_preset
 
     config = get_preset(preset_name).vla
-    features = existing(FEATURES_STAGE, features_digest(release, config.model), store_url)
-    ref = None if features is None else existing(
-        TRAINING_STAGE, training_digest(variant, config, release, features), store_url)
+    features = features_artifact(release, config.model).existing(store_url)
+    ref = None if features is None else training_artifact(variant, config, release, features).existing(store_url)
     if ref is None:
         spec = f"{release['name']}@{release['version']}"
         raise ConfigError(f"no trained VLA {variant} on {spec} for preset {preset_name!r} in {store_url}: run "

@@ -9,14 +9,14 @@ import sys
 from schemas.presets import get_preset
 from storage import open_store
 from storage.artifacts import manifest_key
-from tasks.to_generation import STAGE, library_digest
+from tasks.to_generation import STAGE, library_artifact
 
 CLI = [sys.executable, "-m", "opt2vla.cli"]
 
 
 def test_a_failing_stage_ends_in_one_error_line_without_tracebacks(prefect_api, tmp_path):
     store = tmp_path / "store"
-    digest = library_digest(get_preset("smoke").to_generation["box_pickup"])
+    digest = library_artifact(get_preset("smoke").to_generation["box_pickup"]).digest
     open_store(str(store)).put_bytes(manifest_key(STAGE, digest), b"{not json")  # the stage's cache lookup fails
     env = {**os.environ, "PREFECT_API_URL": prefect_api}
     env.pop("OPT2VLA_DEBUG", None)
