@@ -18,13 +18,19 @@ from schemas.to_generation import ToGenerationConfig, WipeGrid
 from storage import list_artifacts, open_store, verify_artifact
 
 
-def _task_runs(flow_run_id) -> int:
+def _task_runs(flow_run_id, expected: int, timeout_s: float = 30.0) -> int:
+    """The flow run's task runs, once ``expected`` of them are recorded or the timeout passed: tasks that ran in
+    the pool's worker processes report their runs to the API asynchronously (a loaded machine read 2 of 4)."""
     from prefect.client.orchestration import get_client
     from prefect.client.schemas.filters import FlowRunFilter, FlowRunFilterId
 
+    deadline = time.monotonic() + timeout_s
     with get_client(sync_client=True) as client:
-        runs = client.read_task_runs(flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[flow_run_id])))
-    return len(runs)
+        while True:
+            runs = client.read_task_runs(flow_run_filter=FlowRunFilter(id=FlowRunFilterId(any_=[flow_run_id])))
+            if len(runs) >= expected or time.monotonic() > deadline:
+                return len(runs)
+            time.sleep(0.5)
 
 
 def test_unchanged_rerun_executes_nothing_and_a_changed_grid_reruns_only_its_skill(prefect_api, tmp_path,
@@ -36,11 +42,11 @@ def test_unchanged_rerun_executes_nothing_and_a_changed_grid_reruns_only_its_ski
     first = to_generation(params, return_state=True)
     refs = first.result()
     assert set(refs) == {"wipe", "box_pickup"} and all(r.summary["valid"] == 2 for r in refs.values())
-    assert _task_runs(first.state_details.flow_run_id) == 4  # a group and a publish per skill
+    assert _task_runs(first.state_details.flow_run_id, 4) == 4  # a group and a publish per skill
 
     again = to_generation(params, return_state=True)
     assert again.result() == refs
-    assert _task_runs(again.state_details.flow_run_id) == 0
+    assert _task_runs(again.state_details.flow_run_id, 0) == 0
 
     smoke = presets.PRESETS["smoke"]
     changed = smoke.model_copy(update={"to_generation": {
@@ -52,7 +58,7 @@ def test_unchanged_rerun_executes_nothing_and_a_changed_grid_reruns_only_its_ski
     new_refs = third.result()
     assert new_refs["box_pickup"] == refs["box_pickup"]
     assert new_refs["wipe"].digest != refs["wipe"].digest
-    assert _task_runs(third.state_details.flow_run_id) == 2  # one wipe group, one publish
+    assert _task_runs(third.state_details.flow_run_id, 2) == 2  # one wipe group, one publish
     for manifest in list_artifacts(open_store(store)):
         assert verify_artifact(open_store(store), manifest["stage"], manifest["digest"]) == []
 
