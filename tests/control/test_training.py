@@ -56,3 +56,7 @@ def test_ppo_benchmark_splits_an_iteration_into_collection_and_update(library):
     assert result["collection_control_steps_per_s"] > result["control_steps_per_s"]
     assert result["update_s_per_iteration"] > 0
     assert result["ratio"] < result["ratio_bound_by_update"] < 1
+    # the physics of the visited states is part of the collection, never faster than it
+    assert 0 < result["collection_ratio"] < 1
+    assert result["visited_states_physics_control_steps_per_s"] == pytest.approx(
+        result["collection_control_steps_per_s"] / result["collection_ratio"])
