@@ -9,7 +9,7 @@ from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import run_first_episodes, teacher_actor
 from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.sim.render import CameraRenderer, project_to_image
-from opt2vla.skills.success import OBJECT_BODY
+from opt2vla.skills import get_skill
 from opt2vla.trajopt.library import Case, solve_group, tables
 from schemas.control import ControlEnvConfig, Variant
 from schemas.skills import BoxPickupParams, ShelfPushParams, WipeParams
@@ -26,13 +26,13 @@ def test_both_palms_and_the_object_stay_in_view_through_an_episode(skill):
                            seed=0, n_workers=1, trajectories=np.array([0]))
     model, data = env.sim.get_data(0)
     palms = [model.site(f"{side}_palm").id for side in ("left", "right")]
+    body = get_skill(skill).object_body
     in_view: list[bool] = []
 
     def look(step, sensing, ref, alive):
         if step % 10 == 0:
             env.sim.refresh_data(0, model, data)
-            points = [*data.site_xpos[palms]] + ([data.xpos[model.body(OBJECT_BODY[skill]).id]]
-                                                 if skill in OBJECT_BODY else [])
+            points = [*data.site_xpos[palms]] + ([] if body is None else [data.xpos[model.body(body).id]])
             in_view.append(bool(project_to_image(model, data, np.array(points))[1].all()))
 
     try:
