@@ -1,7 +1,8 @@
 """What every stage task does with its artifact, in one place: digest -> existing artifact -> write -> reference.
 
 An artifact is identified by its stage, the code packages it depends on, its config and its upstream digests
-(``storage.artifact_digest``); the store is the only cache (the tasks keep no Prefect result records)."""
+(``storage.artifact_digest``). The store is the only cache across runs: a task finds its artifact there or computes
+it (Prefect's own caching, where a task has any, is keyed on the flow run)."""
 
 from __future__ import annotations
 
