@@ -1,4 +1,5 @@
-"""The released dataset's contract: force bands and prompts (DESIGN §4), frame features, GR00T modality slices.
+"""The released dataset's contract: force bands and the words of their prompts (DESIGN §4; each skill has its
+template), frame features, GR00T modality slices.
 
 One frame per VLA command period (50 Hz). ``observation.state`` is the proprioceptive state a policy may read;
 ``action`` is the command the VLA is trained to issue: the four end-effector targets and the two palm force
@@ -24,12 +25,9 @@ FORCE_BANDS: dict[str, tuple[float, float]] = {"gentle": (0.0, 7.0), "firm": (7.
 """Nominal training ranges in N, shared by all skills (upper bound inclusive for the last band)."""
 SCORING_BANDS: dict[str, tuple[float, float]] = {"gentle": (0.0, 9.0), "firm": (5.0, 16.0), "strong": (12.0, 22.0)}
 
-PROMPTS: dict[str, str] = {
-    "box_pickup": "Pick up the box {adverb}.",
-    "shelf_push": "Push the box into the shelf {adverb}.",
-    "wipe": "Wipe the table with {adjective} pressure.",
-}
-_ADVERBS = {"gentle": "gently", "firm": "firmly", "strong": "strongly"}
+BAND_WORDS: dict[str, dict[str, str]] = {band: {"adverb": adverb, "adjective": band} for band, adverb in
+                                        (("gentle", "gently"), ("firm", "firmly"), ("strong", "strongly"))}
+"""The words a prompt template fills in for each band (``Skill.prompt_template``)."""
 
 
 def band_of(force_n: float) -> str:
@@ -38,14 +36,6 @@ def band_of(force_n: float) -> str:
         if low <= force_n < high or (band == "strong" and force_n == high):
             return band
     raise ValueError(f"target force {force_n} N is outside the bands (0 to 20 N)")
-
-
-def prompt(skill: str, force_n: float) -> str:
-    """The paper's prompt template with the descriptor of the force's band."""
-    if skill not in PROMPTS:
-        raise ValueError(f"unknown skill {skill!r} (allowed: {', '.join(PROMPTS)})")
-    band = band_of(force_n)
-    return PROMPTS[skill].format(adverb=_ADVERBS[band], adjective=band)
 
 
 EE_NAMES = ("left_palm", "right_palm", "left_foot", "right_foot")

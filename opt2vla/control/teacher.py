@@ -30,34 +30,10 @@ import numpy as np
 
 from opt2vla.robot import g1_constants as g1
 from opt2vla.sim.batched import CONTROL_DT_S, N_ROBOT_QPOS
-from opt2vla.skills import shelf_push
+from opt2vla.skills import get_skill
 
 ARM_JOINTS = {side: np.array([g1.JOINT_NAMES.index(j) for j in g1.ARM_JOINT_NAMES if j.startswith(side)])
               for side in g1.HANDS}
-
-
-@dataclass(frozen=True)
-class HandContactFace:
-    """Where a hand touches: the surface's outward normal (world frame; the direction of the force the surface
-    exerts on the hand, the TO plans' ``HandContact.axis``) and which face of the hand touches it."""
-
-    normal: tuple[float, float, float]
-    face: str = "palm"  # or "back" (the shelf push)
-
-    @property
-    def palm_axis(self) -> np.ndarray:
-        """Where the palm site's +z (the outward palm normal) points when the face lies flat on the surface."""
-        n = np.asarray(self.normal, dtype=float)
-        return -n if self.face == "palm" else n
-
-
-CONTACT_FACES: dict[str, dict[int, HandContactFace]] = {
-    "wipe": {1: HandContactFace((0.0, 0.0, 1.0))},
-    "shelf_push": {1: HandContactFace((0.0, 1.0, 0.0), face="back")},
-    "box_pickup": {0: HandContactFace((0.0, 1.0, 0.0)), 1: HandContactFace((0.0, -1.0, 0.0))},
-}
-"""Per skill and hand (0 left, 1 right)."""
-WALL_CONTACT_GAP_M = 0.002
 
 
 @dataclass(frozen=True)
@@ -84,7 +60,7 @@ class PrivilegedTeacher:
         self.skill, self.model, self.num_envs = skill, model, num_envs
         self.kp = np.asarray(kp, dtype=float)
         self.force_loop, self.torque_feedforward, self.gains = force_loop, torque_feedforward, gains
-        self.faces = CONTACT_FACES[skill]
+        self.faces = get_skill(skill).contact_faces
         self._data = mujoco.MjData(model)
         self._sites = [model.site(s).id for s in ("left_palm", "right_palm")]
         self._dofs = [6 + ARM_JOINTS[side] for side in g1.HANDS]
@@ -216,13 +192,9 @@ def _clip_norm(vector: np.ndarray, limit: float) -> np.ndarray:
 
 
 def force_regulated(skill: str, hand_in_contact: np.ndarray, object_qpos: np.ndarray) -> np.ndarray:
-    """(N, 2) where the force loop acts: the reference's contact phases of the skill's contact hands; a shelf push
-    only once the box touches the right wall."""
-    regulated = np.asarray(hand_in_contact, dtype=bool).copy()
+    """(N, 2) where the force loop acts: the reference's contact phases of the skill's contact hands, where the
+    skill engages it (a shelf push only once the box touches the right wall)."""
+    sk = get_skill(skill)
     contact_hands = np.zeros(2, dtype=bool)
-    contact_hands[list(CONTACT_FACES[skill])] = True
-    regulated &= contact_hands
-    if skill == "shelf_push":
-        gap = shelf_push.wall_gap_m(object_qpos[:, 0:3], object_qpos[:, 3:7])
-        regulated &= (gap <= WALL_CONTACT_GAP_M)[:, None]
-    return regulated
+    contact_hands[list(sk.contact_faces)] = True
+    return np.asarray(hand_in_contact, dtype=bool) & contact_hands & sk.force_loop_engaged(object_qpos)[:, None]

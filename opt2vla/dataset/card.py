@@ -14,7 +14,7 @@ from opt2vla.dataset.gr00t_modality_config import ACTION_HORIZON, EMBODIMENT_TAG
 from opt2vla.dataset.gr00t_stats import STATS_PATH  # noqa: E402
 from opt2vla.dataset.mcap_log import LOG_EPOCH_UTC  # noqa: E402
 from opt2vla.dataset.mcap_metadata import GLOBAL_INDEX_KEY, SKILL_INDEX_KEY, TYPES_RECORD, VALUES_RECORD  # noqa: E402
-from schemas.dataset import ANNOTATION_KEY, CAMERA_KEY, DATASET_FPS, EE_FRAME, FORCE_BANDS, PROMPTS, ROBOT_TYPE  # noqa: E402
+from schemas.dataset import ANNOTATION_KEY, CAMERA_KEY, DATASET_FPS, EE_FRAME, FORCE_BANDS, ROBOT_TYPE  # noqa: E402
 
 FORCE_PLOT = "card/force_by_band.png"
 
@@ -58,6 +58,7 @@ def dataset_card(name: str, repo_id: str, episodes: list[dict], features: dict, 
     """Markdown: contents, schema, counts per skill x band x mass, yield (success-gated recording), falls and force
     tracking, how to load and view, provenance, licence. ``quality``: ``opt2vla.dataset.quality.release_quality``."""
     frames = sum(e["frames"] for e in episodes)
+    prompts = sorted({e["prompt"] for e in episodes})
     counts = Counter((e["skill"], e["band"], e["box_mass_kg"]) for e in episodes)
     count_rows = [[s, b, "-" if m is None else f"{m:g} kg", n] for (s, b, m), n in sorted(
         counts.items(), key=lambda kv: (kv[0][0], list(FORCE_BANDS).index(kv[0][1]), kv[0][2] or 0))]
@@ -90,7 +91,7 @@ reference libraries and controllers it came from).
 in the {EE_FRAME} frame (the floating base: origin and axes of the `{EE_FRAME}` body; element names
 `left_palm.x_in_{EE_FRAME}`, ...) and the two palm normal-force references (N). `observation.ee_pos` is in the same
 frame; the MCAP `/command` topic gives the same targets in the world frame. The task string is the prompt; bands:
-gentle 0-7 N, firm 7-14 N, strong 14-20 N. Prompts: {"; ".join(f'"{p}"' for p in PROMPTS.values())}.
+gentle 0-7 N, firm 7-14 N, strong 14-20 N. Prompts: {"; ".join(f'"{p}"' for p in prompts)}.
 
 ## Counts
 

@@ -42,6 +42,7 @@ from opt2vla.rollouts.recorder import (
 )
 from opt2vla.sim.batched import CONTROL_DT_S, Sensing
 from opt2vla.sim.render import CameraRenderer
+from opt2vla.skills import get_skill
 from opt2vla.vla.samples import STATE_KEY
 from schemas.control import ControlEnvConfig, Variant
 from schemas.dataset import CAMERA_KEY, DATASET_FPS
@@ -51,10 +52,6 @@ INITIALIZATION_S = 1.8
 CONTROL_STEPS_PER_COMMAND = round(1.0 / (DATASET_FPS * CONTROL_DT_S))  # 4: commands at 50 Hz
 COMMANDS_PER_INFERENCE = 10  # 5 Hz inference
 HISTORY = 10
-HORIZON_AFTER_REFERENCE_S = {"box_pickup": 2.0, "shelf_push": 0.0, "wipe": 0.0}
-"""Our horizons: the scene's reference endpoint, plus 2 s for pickup. The paper's are 20 s (pickup), 15 s (shelf)
-and the reference endpoint (wipe) for its ~15 s references; ours are 4.6-6.2 s long, and the pickup slack gives a
-late grip time to lift, as the paper's 20 s does."""
 Planner = Callable[[dict], torch.Tensor]
 """A batch (``observation.state`` (B, 10, 78) raw history at 200 ms spacing, the chest image (B, 3, 240, 320) uint8,
 ``task`` prompts) -> a chunk (B, 16, 14) of actions in the release's units (``Opt2VlaPolicy.predict_action_chunk``)."""
@@ -187,7 +184,7 @@ def run_closed_loop(skill: str, library: ReferenceLibrary, controller: Actor, pl
     ``policy`` observation, and return each one's trace from the start of VLA control. The same ``seed`` and the
     same trajectories give the same initial resets (the three prompts of a scene run in separate batches with the
     same seed). With ``log``, each run also holds its MCAP-ready log."""
-    horizon = HorizonLibrary(library, HORIZON_AFTER_REFERENCE_S[skill])
+    horizon = HorizonLibrary(library, get_skill(skill).horizon_after_reference_s)
     trajectories = np.array([e.trajectory for e in episodes])
     config = ControlEnvConfig(randomization=EVALUATION_RANDOMIZATION, max_ee_error_m=math.inf)
     env = ForceTrackingEnv(skill, horizon, Variant.FCT, len(episodes), config, seed=seed, n_workers=1,

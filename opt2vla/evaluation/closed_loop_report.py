@@ -23,8 +23,8 @@ from opt2vla.evaluation.protocol import (  # noqa: E402
     success_rates,
     tracking_errors,
 )
-from opt2vla.evaluation.report import SKILL_TITLES  # noqa: E402
 from opt2vla.evaluation.score import palm_error_series, palm_force_series  # noqa: E402
+from opt2vla.skills import get_skill  # noqa: E402
 from opt2vla.skills.success import evaluated_hands  # noqa: E402
 
 Scores = dict[str, dict[str, dict[str, list[EpisodeScore]]]]
@@ -82,7 +82,7 @@ def _num(value: float | None) -> str:
 def markdown(table: dict, tracking: dict) -> str:
     skills = [s for s in next(iter(table.values())) if s != "overall"]
     lines = ["### Joint success rate (%), Table II", "",
-             "| Row | " + " | ".join(SKILL_TITLES[s] for s in skills) + " | Overall |",
+             "| Row | " + " | ".join(get_skill(s).title for s in skills) + " | Overall |",
              "|---" * (len(skills) + 2) + "|"]
     for row, by_skill in table.items():
         lines.append(f"| {row} | " + " | ".join(_pct(by_skill[s]["avg"]["joint"]) for s in skills)
@@ -93,9 +93,9 @@ def markdown(table: dict, tracking: dict) -> str:
         for s in skills:
             cells = [" / ".join(_pct(by_skill[s][b][k]) for k in ("task", "band", "joint"))
                      for b in ("gentle", "firm", "strong", "avg")]
-            lines.append(f"| {row} | {SKILL_TITLES[s]} | " + " | ".join(cells) + " |")
+            lines.append(f"| {row} | {get_skill(s).title} | " + " | ".join(cells) + " |")
     lines += ["", "### Force tracking over the command windows (N), Table IV", "",
-              "| Row | " + " | ".join(f"{SKILL_TITLES[s]} MAE / mean err. / n" for s in skills)
+              "| Row | " + " | ".join(f"{get_skill(s).title} MAE / mean err. / n" for s in skills)
               + " | Overall MAE / mean err. / n |", "|---" * (len(skills) + 2) + "|"]
     for row, by_skill in tracking.items():
         cells = [f"{_num(by_skill[s]['mae_n'])} / {_num(by_skill[s]['mean_force_error_n'])} / "
@@ -175,7 +175,7 @@ def _episode_grid(files: dict[str, dict[str, Path]], start_s: float, ylabel: str
             ax = axes[i][j]
             draw(ax, skill, files[skill][band])
             ax.axvline(start_s, color="k", lw=0.6, alpha=0.5)
-            ax.set_title(f"{SKILL_TITLES[skill]}, {band}", fontsize=9)
+            ax.set_title(f"{get_skill(skill).title}, {band}", fontsize=9)
             ax.set(xlabel="t (s)" if i == len(skills) - 1 else None, ylabel=ylabel if j == 0 else None)
             if j == 0:
                 ax.legend(fontsize=6, ncol=2)

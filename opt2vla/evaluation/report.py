@@ -12,9 +12,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from opt2vla.evaluation.force_tracking import TARGET_FORCES_N, summarize  # noqa: E402
+from opt2vla.skills import get_skill  # noqa: E402
 
 PAPER_FCT_AVG_MAE_N = {"wipe": 1.7, "shelf_push": 4.2, "box_pickup": 0.9}
-SKILL_TITLES = {"wipe": "Surface wiping", "shelf_push": "Shelf pushing", "box_pickup": "Box pickup"}
 
 
 def force_tracking_table(results: dict[str, dict[str, dict]]) -> dict:
@@ -47,7 +47,7 @@ def table_markdown(table: dict) -> str:
     for skill, by_variant in table.items():
         for variant, row in by_variant.items():
             paper = f"{PAPER_FCT_AVG_MAE_N[skill]:.1f}" if variant == "FCT" else ""
-            lines.append(f"| {SKILL_TITLES[skill]} | {variant} | " + " | ".join(_cell(row[k]) for k in keys)
+            lines.append(f"| {get_skill(skill).title} | {variant} | " + " | ".join(_cell(row[k]) for k in keys)
                          + f" | {_percent(row['avg']['success_rate'])} | {_percent(row['avg']['fall_rate'])}"
                          + f" | {paper} |")
     note = ("MAE ± std of |measured − target| palm normal force in N over the sustained contact (pickup: the final "
@@ -76,7 +76,7 @@ def plot_force_distributions(results: dict[str, dict[str, dict]], out: Path) -> 
                 patch.set_facecolor(f"C{k}")
             ax.plot([], [], color=f"C{k}", lw=6, label=variant)
         ax.plot([0, max(levels)], [0, max(levels)], "k--", lw=1, label="commanded")
-        ax.set(title=SKILL_TITLES[skill], xlabel="commanded force (N)", ylabel="measured palm force (N)")
+        ax.set(title=get_skill(skill).title, xlabel="commanded force (N)", ylabel="measured palm force (N)")
         ax.legend()
     fig.tight_layout()
     fig.savefig(out, dpi=110)

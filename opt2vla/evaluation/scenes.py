@@ -17,7 +17,8 @@ import numpy as np
 
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.evaluation.closed_loop import ClosedLoopEpisode
-from schemas.dataset import FORCE_BANDS, prompt
+from opt2vla.skills import get_skill
+from schemas.dataset import FORCE_BANDS
 from schemas.skills import N_APPEARANCES
 
 SCENES_PER_SKILL = 10
@@ -45,7 +46,7 @@ def scene_set(skill: str, library: ReferenceLibrary,
             forces = library.target_force_n[candidates]
             trajectory = int(candidates[np.argmin(np.abs(forces - _band_force(band)))])
             episodes.append(ClosedLoopEpisode(trajectory=trajectory, appearance=(k // 2) % N_APPEARANCES,
-                                              prompt=prompt(skill, _band_force(band)), band=band))
+                                              prompt=get_skill(skill).prompt(_band_force(band)), band=band))
         out[band] = episodes
     return out
 

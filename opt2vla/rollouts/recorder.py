@@ -28,7 +28,7 @@ from opt2vla.sim.render import CameraRenderer
 from opt2vla.skills import get_skill
 from opt2vla.skills.success import CONTACT_THRESHOLD_N
 from schemas.control import ControlEnvConfig, Variant
-from schemas.dataset import DATASET_FPS, band_of, prompt
+from schemas.dataset import DATASET_FPS, band_of
 
 CONTROL_STEPS_PER_FRAME = int(round(1.0 / (DATASET_FPS * CONTROL_DT_S)))
 JPEG_QUALITY = 85
@@ -63,7 +63,7 @@ class RecordedEpisode:
 
     @property
     def prompt(self) -> str:
-        return prompt(self.skill, self.target_force_n)
+        return get_skill(self.skill).prompt(self.target_force_n)
 
     @property
     def band(self) -> str:

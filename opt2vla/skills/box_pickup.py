@@ -10,6 +10,7 @@ from opt2vla.skills.scene import (
     SCENE_CONTYPE,
     TABLE_HEIGHT_JITTER_M,
     FieldAccess,
+    HandContactFace,
     SceneGroup,
     Skill,
     add_static_box,
@@ -52,10 +53,13 @@ def set_table_height(skill: Skill, field: FieldAccess, x_m: float, height_m: flo
 class BoxPickup(Skill):
     name = "box_pickup"
     params_type = BoxPickupParams
+    title = "Box pickup"
     appearances = PICKUP_APPEARANCES
-    evaluated_hands = (0, 1)
+    contact_faces = {0: HandContactFace((0.0, 1.0, 0.0)), 1: HandContactFace((0.0, -1.0, 0.0))}
+    prompt_template = "Pick up the box {adverb}."
     object_body = "pickup_box"
     force_scored_last_s = 2.0  # the hold after the lift
+    horizon_after_reference_s = 2.0
 
     def add_objects(self, spec: mujoco.MjSpec) -> None:
         add_table(spec, TABLE_X_M, NOMINAL_PICKUP_TABLE_HEIGHT_M, TABLE_TOP_HALF_M)

@@ -17,6 +17,7 @@ from pydantic import BaseModel
 
 from opt2vla.robot import model as robot
 from opt2vla.skills.appearance import COLOURS, add_materials, material_name
+from schemas.dataset import BAND_WORDS, band_of
 
 FieldAccess = Callable[[str], np.ndarray]
 """Returns the writable array of a model field (``MjModel`` attribute name) for one simulation."""
@@ -79,6 +80,21 @@ def base_scene_spec() -> mujoco.MjSpec:
 
 
 @dataclass(frozen=True)
+class HandContactFace:
+    """Where a hand touches: the surface's outward normal (world frame; the direction of the force the surface
+    exerts on the hand, the TO plans' ``HandContact.axis``) and which face of the hand touches it."""
+
+    normal: tuple[float, float, float]
+    face: str = "palm"  # or "back" (the shelf push)
+
+    @property
+    def palm_axis(self) -> np.ndarray:
+        """Where the palm site's +z (the outward palm normal) points when the face lies flat on the surface."""
+        n = np.asarray(self.normal, dtype=float)
+        return -n if self.face == "palm" else n
+
+
+@dataclass(frozen=True)
 class SceneGroup:
     """The cases of a TO grid that share one scene: solved in order of force, each warm-starting the next."""
 
@@ -89,18 +105,42 @@ class SceneGroup:
 
 class Skill(ABC):
     """A manipulation skill: everything that differs per skill below the TO plans and the controllers: its scene
-    (built once, parameters applied to model fields), its scene variation, the hands it scores and its success test.
-    A new skill subclasses this in one module and registers itself with :func:`register_skill`."""
+    (built once, parameters applied to model fields), its scene variation, the hands that work and how they touch,
+    its success test and its prompt. A new skill subclasses this in one module and registers itself with
+    :func:`register_skill`."""
 
     name: ClassVar[str]
+    title: ClassVar[str]
+    """The skill's name in tables and plots."""
     params_type: ClassVar[type[BaseModel]]
     appearances: ClassVar[tuple]
-    evaluated_hands: ClassVar[tuple[int, ...]]
-    """The hands whose contact force is scored and whose task the success test reads (0 left, 1 right)."""
+    contact_faces: ClassVar[dict[int, HandContactFace]]
+    """The hands that work (0 left, 1 right), each with the surface it touches: these hands' contact force is
+    scored, their task read by the success test, their force regulated by the teacher."""
+    prompt_template: ClassVar[str]
+    """The paper's instruction, with ``{adverb}`` (gently, firmly, strongly) or ``{adjective}`` (the band)."""
     object_body: ClassVar[str | None] = None
     """The free body whose pose the success test reads (None: the task moves no object)."""
     force_scored_last_s: ClassVar[float | None] = None
     """Force is scored only over the reference's last seconds (pickup: the hold); None: wherever it is held."""
+    horizon_after_reference_s: ClassVar[float] = 0.0
+    """How long a closed-loop episode runs past the reference's end. The paper's horizons are 20 s (pickup), 15 s
+    (shelf) and the reference endpoint (wipe) for its ~15 s references; ours are 4.6-6.2 s long, and a pickup's 2 s
+    of slack give a late grip time to lift, as the paper's 20 s do."""
+
+    @property
+    def evaluated_hands(self) -> tuple[int, ...]:
+        """The hands whose contact force is scored and whose task the success test reads."""
+        return tuple(sorted(self.contact_faces))
+
+    def prompt(self, force_n: float) -> str:
+        """The instruction for a target force: the template with the words of the force's band."""
+        return self.prompt_template.format(**BAND_WORDS[band_of(force_n)])
+
+    def force_loop_engaged(self, object_qpos: np.ndarray) -> np.ndarray:
+        """(N,) whether the force loop may act in each simulation, given its free bodies' positions (N, k):
+        always, unless the task first has to bring an object into contact (the shelf push)."""
+        return np.ones(len(object_qpos), dtype=bool)
 
     @abstractmethod
     def add_objects(self, spec: mujoco.MjSpec) -> None:

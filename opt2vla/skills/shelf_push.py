@@ -12,6 +12,7 @@ from opt2vla.geometry import box_corners
 from opt2vla.skills.scene import (
     SCENE_CONTYPE,
     FieldAccess,
+    HandContactFace,
     SceneGroup,
     Skill,
     add_static_box,
@@ -22,6 +23,8 @@ from schemas.skills import SHELF_APPEARANCES, ShelfPushParams
 from schemas.to_generation import ShelfPushGrid
 
 SHELF_X_M = 0.45
+WALL_CONTACT_GAP_M = 0.002
+"""The box touches the wall within this gap (the force loop engages)."""
 SHELF_HALF_DEPTH_M = 0.20
 BOARD_TOP_Z_M = 0.68
 INNER_HALF_WIDTH_M = 0.30
@@ -55,8 +58,10 @@ RIGHT_WALL = Wall(
 class ShelfPush(Skill):
     name = "shelf_push"
     params_type = ShelfPushParams
+    title = "Shelf pushing"
     appearances = SHELF_APPEARANCES
-    evaluated_hands = (1,)
+    contact_faces = {1: HandContactFace((0.0, 1.0, 0.0), face="back")}
+    prompt_template = "Push the box into the shelf {adverb}."
     object_body = "shelf_box"
 
     def add_objects(self, spec: mujoco.MjSpec) -> None:
@@ -95,6 +100,10 @@ class ShelfPush(Skill):
 
     def sample_variation(self, rng: np.random.Generator) -> dict[str, object]:
         return box_offset_variation(rng)
+
+    def force_loop_engaged(self, object_qpos: np.ndarray) -> np.ndarray:
+        """Only once the box touches the right wall: before, the hand pushes it along (a position task)."""
+        return wall_gap_m(object_qpos[:, 0:3], object_qpos[:, 3:7]) <= WALL_CONTACT_GAP_M
 
 
 def wall_gap_m(box_pos: np.ndarray, box_quat: np.ndarray, wall: Wall = RIGHT_WALL,

@@ -12,6 +12,7 @@ from opt2vla.skills.scene import (
     CONTACT_THRESHOLD_N,
     TABLE_HEIGHT_JITTER_M,
     FieldAccess,
+    HandContactFace,
     SceneGroup,
     Skill,
     register_skill,
@@ -35,8 +36,10 @@ the teacher at mu = 0.1 and 0.3, README)."""
 class Wipe(Skill):
     name = "wipe"
     params_type = WipeParams
+    title = "Surface wiping"
     appearances = WIPE_APPEARANCES
-    evaluated_hands = (1,)
+    contact_faces = {1: HandContactFace((0.0, 0.0, 1.0))}
+    prompt_template = "Wipe the table with {adjective} pressure."
 
     def add_objects(self, spec: mujoco.MjSpec) -> None:
         add_table(spec, TABLE_X_M, NOMINAL_WIPE_TABLE_HEIGHT_M, TABLE_TOP_HALF_M)

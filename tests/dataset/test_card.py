@@ -18,15 +18,19 @@ from tests.dataset.test_gr00t_export import MODALITY, REPO_ID, _datasets_cache, 
 from tests.dataset.test_mcap_log import episode  # noqa: F401 (fixture)
 
 EPISODES = [{"skill": "wipe", "band": "gentle", "box_mass_kg": None, "frames": 10, "target_force_n": 3.0,
-             "measured_force_n": 3.1}]
+             "measured_force_n": 3.1, "prompt": "Wipe the table with gentle pressure."}]
 QUALITY = {"skills": {"wipe": {"episodes": 1, "attempts": 1, "yield": 1.0, "fall_rate": 0.0, "force_mae_n": 0.1,
                                "exhausted_slots": 0, "bands": {}}}}
 
 
-def _load_section() -> str:
-    card = dataset_card("g1-test", REPO_ID, EPISODES, FrameLayout(g1.JOINT_NAMES, g1.ARM_JOINT_NAMES).features(),
+def _card(episodes: list[dict]) -> str:
+    return dataset_card("g1-test", REPO_ID, episodes, FrameLayout(g1.JOINT_NAMES, g1.ARM_JOINT_NAMES).features(),
                         {"digests": {}, "code_version": "0+test", "preset": "smoke", "seed": 0},
                         {"frames": 70, "max_state_abs_diff": 0.0, "max_video_mean_abs_diff": 0.0}, "licence", QUALITY)
+
+
+def _load_section() -> str:
+    card = _card(EPISODES)
     return card[card.index("## Load it"):card.index("## Provenance")]
 
 
@@ -47,6 +51,11 @@ def test_load_section_names_lerobot_gr00t_and_foxglove() -> None:
         assert tool in section
     assert "launch_finetune.py" in section and "--embodiment-tag NEW_EMBODIMENT" in section
     assert "meta/stats.json" in section and "chest_camera_optical" in section
+
+
+def test_the_card_lists_the_prompts_its_episodes_hold() -> None:
+    card = _card([*EPISODES, *EPISODES, {**EPISODES[0], "prompt": "Wipe the table with firm pressure."}])
+    assert 'Prompts: "Wipe the table with firm pressure."; "Wipe the table with gentle pressure."' in card
 
 
 def test_load_commands_work_on_the_release(release: Path) -> None:
