@@ -5,7 +5,6 @@ unchanged rebuild finds the release it already published instead of minting a ne
 
 from __future__ import annotations
 
-import json
 import tempfile
 from pathlib import Path
 
@@ -13,15 +12,9 @@ from prefect import task
 from prefect.artifacts import create_markdown_artifact
 
 from opt2vla import progress
-from opt2vla.dataset.card import FORCE_PLOT, dataset_card, plot_force_by_band
-from opt2vla.dataset.gr00t_export import export_v21, validate_v21_export
-from opt2vla.dataset.lerobot_writer import aggregate
-from opt2vla.dataset.mcap_log import relabel_episode_mcap
-from opt2vla.dataset.mcap_metadata import release_metadata
-from opt2vla.dataset.quality import release_quality
+from opt2vla.dataset.release import Shard, assemble_release
 from opt2vla.provenance import RELEASE_PACKAGES
 from opt2vla.robot.model import asset_dir
-from opt2vla.rollouts.shard import LAYOUT, mcap_name
 from schemas.artifacts import ArtifactRef
 from schemas.dataset import ReleaseConfig
 from storage import fetch_artifact, open_store
@@ -91,59 +84,22 @@ def release_markdown(record: dict, store_url: str) -> str:
 
 def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, libraries, controllers,
            store_url: str, artifact: StageArtifact) -> dict:
+    """Fetch the shards and the provenance files, assemble the release folder, write it as the release artifact."""
     store = open_store(store_url)
+    fetched = [Shard(skill, ref.digest, fetch_artifact(store, "rollouts", ref.digest, tmp / "shards" / f"{skill}-{i}"))
+               for skill, refs in shards.items() for i, ref in enumerate(refs)]
+    files = {f"{skill}_to_library.parquet": f"{ref.key_prefix}library.parquet" for skill, ref in libraries.items()}
+    files |= {f"{skill}_fct_{name}": f"{ref.key_prefix}{name}" for skill, ref in controllers.items()
+              for name in CONTROLLER_FILES}
+    (tmp / "provenance").mkdir()
+    for name, key in files.items():
+        store.get_file(key, tmp / "provenance" / name)
+    provenance = {"code_version": artifact.code_version, "preset": preset, "seed": seed, "digests": artifact.upstream}
     out = tmp / "release"
-    repo_id = f"opt2vla/{config.name}"
-    roots, episodes = [], []
-    attempts: dict[str, list[dict]] = {}
-    steps = progress.bar(f"release {config.name} progress",
-                         f"release {config.name}: shards gathered, merged, exported, validated",
-                         sum(map(len, shards.values())) + 3)
-    for skill, refs in shards.items():
-        for i, ref in enumerate(refs):
-            steps.advance()
-            folder = fetch_artifact(store, "rollouts", ref.digest, tmp / "shards" / f"{skill}-{i}")
-            attempts.setdefault(skill, []).extend(json.loads((folder / "attempts.json").read_text()))
-            released = json.loads((folder / "episodes.json").read_text())
-            if released:  # a shard whose every slot ran out of attempts holds an empty dataset
-                roots.append(folder / "lerobot")
-            for ep in released:
-                row = {"episode_index": len(episodes), **ep, "shard": ref.digest}
-                (out / "mcap").mkdir(parents=True, exist_ok=True)
-                relabel_episode_mcap(folder / "mcap" / mcap_name(skill, ep["episode"]),
-                                     out / "mcap" / f"episode_{row['episode_index']:06d}.mcap", release_metadata(row))
-                episodes.append(row)
-    if not episodes:
-        raise ValueError(f"no successful episode to release: every planned episode ran out of attempts "
-                         f"(yield per skill: {release_quality(attempts)['skills']})")
-    aggregate(roots, [f"opt2vla/shard-{k}" for k in range(len(roots))], out / "lerobot", repo_id)
-    steps.advance()
-    export_v21(out / "lerobot", out / "gr00t", LAYOUT.modality(), repo_id)
-    steps.advance()
-    validation = validate_v21_export(out / "gr00t", out / "lerobot", repo_id, tmp / "validation")
-    steps.advance()
-    (out / "meta").mkdir()
-    (out / "meta" / "episodes.jsonl").write_text("".join(json.dumps(e) + "\n" for e in episodes))
-    quality = release_quality(attempts)
-    (out / "meta" / "quality.json").write_text(json.dumps(quality, indent=1))
-    provenance = {"code_version": artifact.code_version, "preset": preset, "seed": seed,
-                  "digests": artifact.upstream, "gr00t_validation": validation}
-    (out / "provenance").mkdir()
-    (out / "provenance" / "provenance.json").write_text(json.dumps(provenance, indent=1))
-    for skill, ref in libraries.items():
-        store.get_file(f"{ref.key_prefix}library.parquet", out / "provenance" / f"{skill}_to_library.parquet")
-    for skill, ref in controllers.items():
-        for name in CONTROLLER_FILES:
-            store.get_file(f"{ref.key_prefix}{name}", out / "provenance" / f"{skill}_fct_{name}")
-    plot_force_by_band(episodes, out / FORCE_PLOT)
-    licence = asset_dir().joinpath("LICENSE").read_text()
-    (out / "README.md").write_text(dataset_card(config.name, repo_id, episodes, LAYOUT.features(), provenance,
-                                                validation, licence, quality))
-    summary = {"episodes": len(episodes), "frames": sum(e["frames"] for e in episodes),
-               "skills": sorted(shards), "success_rate": sum(e["success"] for e in episodes) / len(episodes),
-               "yield": {skill: q["yield"] for skill, q in quality["skills"].items()},
-               "fall_rate": sum(e["fell"] for e in episodes) / len(episodes),
-               "bytes": sum(p.stat().st_size for p in out.rglob("*") if p.is_file())}
+    out.mkdir()
+    summary = assemble_release(fetched, out, config.name, provenance,
+                               {name: tmp / "provenance" / name for name in files},
+                               asset_dir().joinpath("LICENSE").read_text(), tmp / "validation")
     with artifact.writer(store_url, seed) as writer:
         for path in sorted(p for p in out.rglob("*") if p.is_file()):
             writer.add_file(path.relative_to(out).as_posix(), path)

@@ -18,7 +18,11 @@ from pathlib import Path
 import av
 import numpy as np
 
+from opt2vla.robot import g1_constants as g1
 from schemas.dataset import CAMERA_KEY, DATASET_FPS, ROBOT_TYPE, FrameLayout
+
+G1_LAYOUT = FrameLayout(g1.JOINT_NAMES, g1.ARM_JOINT_NAMES)
+"""The frame layout of the G1's shards and releases."""
 
 VIDEO_CODEC = "h264"
 UNBOUNDED_QUEUE = 0

@@ -310,6 +310,11 @@ def write_episode_mcap(
     return _atomic_write(path, fill, metadata)
 
 
+def shard_log_name(skill: str, episode: int) -> str:
+    """The file name of an episode's MCAP log in a rollout shard's ``mcap/`` folder."""
+    return f"{skill}_{episode:06d}.mcap"
+
+
 def relabel_episode_mcap(source: Path, path: Path, metadata: Mapping[str, Any]) -> Path:
     """Copy the episode MCAP at ``source`` to ``path`` with ``metadata`` in place of its own: the release names
     each episode by its index in the release (``mcap_metadata.release_metadata``). Schemas, channels and messages

@@ -16,10 +16,10 @@ from tensordict import TensorDict
 from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import teacher_actor
-from opt2vla.dataset.lerobot_writer import aggregate, write_episodes
+from opt2vla.dataset.lerobot_writer import G1_LAYOUT, aggregate, write_episodes
 from opt2vla.rollouts.plan import plan_episodes, shards_of
 from opt2vla.rollouts.recorder import EpisodeSpec, record_batch
-from opt2vla.rollouts.shard import LAYOUT, record_shard
+from opt2vla.rollouts.shard import record_shard
 
 
 def _zero_actor(env: ForceTrackingEnv, obs: TensorDict) -> torch.Tensor:
@@ -31,7 +31,7 @@ def _write_shard(args: tuple[Path, Path, str]) -> Path:
     frames_file, root, repo_id = args
     data = np.load(frames_file, allow_pickle=True)
     episodes = [(dict(data[f"e{k}"].item()), str(data[f"t{k}"])) for k in range(int(data["n"]))]
-    return write_episodes(episodes, root, repo_id, LAYOUT)
+    return write_episodes(episodes, root, repo_id, G1_LAYOUT)
 
 
 def bench_write(library: ReferenceLibrary, skill: str, n_episodes: int = 8) -> dict:
@@ -43,7 +43,7 @@ def bench_write(library: ReferenceLibrary, skill: str, n_episodes: int = 8) -> d
     with tempfile.TemporaryDirectory(prefix="bench_write_") as tmp:
         root = Path(tmp)
         start = time.perf_counter()
-        write_episodes(episodes, root / "native", "bench/native", LAYOUT, streaming=False)
+        write_episodes(episodes, root / "native", "bench/native", G1_LAYOUT, streaming=False)
         native_s = time.perf_counter() - start
         halves = [episodes[: n_episodes // 2], episodes[n_episodes // 2:]]
         jobs = []

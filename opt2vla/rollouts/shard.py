@@ -10,24 +10,17 @@ from pathlib import Path
 
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import Actor
-from opt2vla.dataset.lerobot_writer import write_episodes
-from opt2vla.dataset.mcap_log import write_episode_mcap
-from opt2vla.robot import g1_constants as g1
+from opt2vla.dataset.lerobot_writer import G1_LAYOUT, write_episodes
+from opt2vla.dataset.mcap_log import shard_log_name, write_episode_mcap
 from opt2vla.rollouts.plan import retry
 from opt2vla.rollouts.recorder import EpisodeSpec, record_batch
-from schemas.dataset import FrameLayout
 
-LAYOUT = FrameLayout(g1.JOINT_NAMES, g1.ARM_JOINT_NAMES)
 ATTEMPT_FIELDS = ("episode", "attempt", "band", "target_force_n", "trajectory", "success", "fell", "force_mae_n")
 
 
 def batch_seed(seed: int, shard: int, first_episode: int, attempt: int = 0) -> int:
     """The reset-noise seed of a batch: a function of the plan's seed, the batch's place in it and the attempt."""
     return seed * 1_000_003 + shard * 1009 + first_episode + attempt * 100_003
-
-
-def mcap_name(skill: str, episode: int) -> str:
-    return f"{skill}_{episode:06d}.mcap"
 
 
 def record_shard(skill: str, shard: int, specs: list[EpisodeSpec], library: ReferenceLibrary, act: Actor,
@@ -54,7 +47,7 @@ def record_shard(skill: str, shard: int, specs: list[EpisodeSpec], library: Refe
                     if not ep.success:
                         pending.append(ep.spec)
                         continue
-                    write_episode_mcap(out / "mcap" / mcap_name(skill, ep.spec.index), ep.control, ep.jpegs,
+                    write_episode_mcap(out / "mcap" / shard_log_name(skill, ep.spec.index), ep.control, ep.jpegs,
                                        ep.summary())
                     summaries.append(ep.summary())
                     yield ep.frames, ep.prompt
@@ -63,7 +56,7 @@ def record_shard(skill: str, shard: int, specs: list[EpisodeSpec], library: Refe
             if not pending:
                 break
 
-    write_episodes(episodes(), out / "lerobot", f"opt2vla/{skill}-shard-{shard}", LAYOUT)
+    write_episodes(episodes(), out / "lerobot", f"opt2vla/{skill}-shard-{shard}", G1_LAYOUT)
     summaries.sort(key=lambda row: row["episode"])
     (out / "episodes.json").write_text(json.dumps(summaries, indent=1))
     (out / "attempts.json").write_text(json.dumps(attempts, indent=1))

@@ -5,11 +5,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from opt2vla.dataset.lerobot_writer import aggregate, check_video_frames, load, write_episodes
-from opt2vla.robot import g1_constants as g1
-from schemas.dataset import CAMERA_KEY, CAMERA_SHAPE, FrameLayout
-
-LAYOUT = FrameLayout(g1.JOINT_NAMES, g1.ARM_JOINT_NAMES)
+from opt2vla.dataset.lerobot_writer import G1_LAYOUT, aggregate, check_video_frames, load, write_episodes
+from schemas.dataset import CAMERA_KEY, CAMERA_SHAPE
 
 
 def _frames(n: int, seed: int) -> dict[str, np.ndarray]:
@@ -27,7 +24,7 @@ def _frames(n: int, seed: int) -> dict[str, np.ndarray]:
 def test_shards_load_in_lerobot_and_aggregate_in_order(tmp_path):
     shards = [[(_frames(12, 1), "Pick up the box gently."), (_frames(9, 2), "Pick up the box strongly.")],
               [(_frames(10, 3), "Wipe the table with firm pressure.")]]
-    roots = [write_episodes(eps, tmp_path / f"shard{k}", f"t/shard{k}", LAYOUT) for k, eps in enumerate(shards)]
+    roots = [write_episodes(eps, tmp_path / f"shard{k}", f"t/shard{k}", G1_LAYOUT) for k, eps in enumerate(shards)]
     merged = load(aggregate(roots, ["t/shard0", "t/shard1"], tmp_path / "merged", "t/merged"), "t/merged")
     episodes = [e for shard in shards for e in shard]
     assert merged.num_episodes == 3 and merged.num_frames == 31
@@ -46,7 +43,7 @@ def test_shards_load_in_lerobot_and_aggregate_in_order(tmp_path):
 def test_a_video_shorter_than_its_episode_is_refused(tmp_path):
     """The frame-count check that guards against the streaming encoder's dropped frames: an episode whose data
     claims one row more than its video holds is named."""
-    root = write_episodes([(_frames(8, 1), "Pick up the box gently.")], tmp_path / "shard", "t/shard", LAYOUT)
+    root = write_episodes([(_frames(8, 1), "Pick up the box gently.")], tmp_path / "shard", "t/shard", G1_LAYOUT)
     check_video_frames(root)  # as written: every frame is there
     meta = next((root / "meta" / "episodes").rglob("*.parquet"))
     table = pq.read_table(meta)

@@ -9,14 +9,12 @@ import numpy as np
 import pytest
 import torch
 
-from opt2vla.dataset.lerobot_writer import write_episodes
-from opt2vla.robot import g1_constants as g1
+from opt2vla.dataset.lerobot_writer import G1_LAYOUT, write_episodes
 from opt2vla.vla.features import compute_features, load_features
 from opt2vla.vla.samples import load_release_table
 from schemas.dataset import CAMERA_SHAPE, FrameLayout
 from schemas.vla import VlaModelConfig
 
-LAYOUT = FrameLayout(g1.JOINT_NAMES, g1.ARM_JOINT_NAMES)
 EPISODES = (("wipe", "gentle", "Wipe the table with gentle pressure.", 4.0),
             ("box_pickup", "strong", "Pick up the box strongly.", 17.0),
             ("wipe", "firm", "Wipe the table with firm pressure.", 10.0))
@@ -37,7 +35,7 @@ def _frames(n: int, seed: int, force: float) -> dict[str, np.ndarray]:
             "observation.palm_contact": np.ones((n, 2)), "target_force_n": np.full((n, 1), force)}
 
 
-def write_release(root: Path, layout: FrameLayout = LAYOUT) -> Path:
+def write_release(root: Path, layout: FrameLayout = G1_LAYOUT) -> Path:
     episodes = [(_frames(FRAMES, k + 1, force), prompt) for k, (_, _, prompt, force) in enumerate(EPISODES)]
     write_episodes(episodes, root / "lerobot", "test/vla", layout)
     (root / "meta").mkdir()
