@@ -4,6 +4,9 @@ The digest hashes the canonical JSON of stage, code version, config and upstream
 same key. An artifact exists only once its manifest does: on S3 the manifest is written last (the commit); on the
 local backend the whole folder is staged under a hidden temporary name and renamed into place, so the file set
 appears at once. A folder with files but no manifest (a killed writer) is invisible and is replaced by the next write.
+
+Over 300 lines on purpose: the writer, the lookups and the verification share the manifest's rules (its keys, the
+digest and file-name checks), which one module keeps in one place.
 """
 
 import hashlib

@@ -3,6 +3,8 @@
 Transient failures are retried by botocore ("standard" mode: exponential backoff with jitter on throttling, 5xx and
 connection errors); large objects go through boto3's managed multipart transfers. Every botocore failure is turned
 into one `StorageError` line that names the endpoint and bucket and never the secret key.
+
+Over 300 lines on purpose: one class per backend (``store.ObjectStore``); the error translation is most of it.
 """
 
 from __future__ import annotations  # the inherited `list` method name is safe here, but keep annotations lazy

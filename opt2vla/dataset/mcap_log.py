@@ -7,6 +7,8 @@ optical frame (+z along the view, +x right, +y down in the image), one tree root
 its frame. Log and publish times (and the messages' timestamps) are ``LOG_EPOCH_NS`` + ``t_s``: every episode starts
 at the documented epoch ``LOG_EPOCH_UTC``, so the same episode always gives the same bytes and Foxglove shows a real
 date. Metadata: ``opt2vla.dataset.mcap_metadata``.
+
+Over 300 lines on purpose: the writer, the release relabelling and the reader share the channel and schema table.
 """
 
 from __future__ import annotations

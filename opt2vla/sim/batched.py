@@ -4,6 +4,8 @@ Built on ``mujoco.batch.Batch``, one single-threaded batch per core: each simula
 written into per-simulation model fields (table height, box mass and pose, appearance). The control
 interface is joint-position targets; the PD loop (``u = kp (q_cmd - q) - kd qdot``, clipped to the joint torque
 limits) runs inside MuJoCo at every physics step.
+
+Over 300 lines on purpose: the batch, its per-simulation model fields and its sensing read the same state arrays.
 """
 
 from __future__ import annotations
