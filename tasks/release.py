@@ -17,7 +17,7 @@ from opt2vla.provenance import RELEASE_PACKAGES
 from opt2vla.robot.model import asset_dir
 from schemas.artifacts import ArtifactRef
 from schemas.dataset import ReleaseConfig
-from storage import fetch_artifact, open_store
+from storage import ObjectStore, fetch_artifact, open_store
 from storage.releases import RELEASE_STAGE, download_and_load, list_releases, publish_release
 from tasks.quiet import quiet_media_and_progress
 from tasks.stage import StageArtifact
@@ -60,7 +60,8 @@ def build_release(config: ReleaseConfig, preset: str, seed: int, shards: dict[st
     built = artifact.existing(store_url)
     if built is None:
         with tempfile.TemporaryDirectory(prefix="release_") as tmp:
-            summary = _build(Path(tmp), config, preset, seed, shards, libraries, controllers, store_url, artifact)
+            summary = _build(Path(tmp), store, config, preset, seed, shards, libraries, controllers, store_url,
+                             artifact)
     else:
         summary = built.summary
     record = publish_release(store, config.name, version or _next_version(store, config.name), artifact.digest,
@@ -82,12 +83,12 @@ def release_markdown(record: dict, store_url: str) -> str:
             f"Download: `{download}`\n\nLoad: `{load}`\n")
 
 
-def _build(tmp: Path, config: ReleaseConfig, preset: str, seed: int, shards, libraries, controllers,
-           store_url: str, artifact: StageArtifact) -> dict:
+def _build(tmp: Path, store: ObjectStore, config: ReleaseConfig, preset: str, seed: int, shards, libraries,
+           controllers, store_url: str, artifact: StageArtifact) -> dict:
     """Fetch the shards and the provenance files, assemble the release folder, write it as the release artifact."""
-    store = open_store(store_url)
+    refs = [(skill, i, ref) for skill, skill_refs in shards.items() for i, ref in enumerate(skill_refs)]
     fetched = [Shard(skill, ref.digest, fetch_artifact(store, "rollouts", ref.digest, tmp / "shards" / f"{skill}-{i}"))
-               for skill, refs in shards.items() for i, ref in enumerate(refs)]
+               for skill, i, ref in progress.track(refs, f"release {config.name}: shards fetched")]
     files = {f"{skill}_to_library.parquet": f"{ref.key_prefix}library.parquet" for skill, ref in libraries.items()}
     files |= {f"{skill}_fct_{name}": f"{ref.key_prefix}{name}" for skill, ref in controllers.items()
               for name in CONTROLLER_FILES}
