@@ -19,7 +19,7 @@ from tensordict import TensorDict  # noqa: E402
 from opt2vla.control.env import ForceTrackingEnv  # noqa: E402
 from opt2vla.control.observations import OBS_GROUPS  # noqa: E402
 from opt2vla.control.references import ReferenceLibrary  # noqa: E402
-from opt2vla.evaluation.force_tracking import TARGET_FORCES_N, evaluate_force_tracking  # noqa: E402
+from opt2vla.evaluation.force_tracking import evaluate_force_tracking  # noqa: E402
 from schemas.control import ControlEnvConfig, PPOSettings, Variant  # noqa: E402
 
 
@@ -71,8 +71,8 @@ def imitate_teacher(runner: OnPolicyRunner, env: ForceTrackingEnv, settings: PPO
     without its force loop and TO torque feedforward, FC with the force loop only, FCT with both (the TO torque
     supervision). The student's inputs stay the deployable actor observations (no TO joints, no contact force).
 
-    After each round the actor is scored by the evaluation protocol (one episode per reference trajectory at the
-    evaluated force levels, reset noise only, another seed than the evaluation's) and the round with the highest
+    After each round the actor is scored by the evaluation protocol (one episode per reference trajectory, reset
+    noise only, another seed than the evaluation's) and the round with the highest
     task success, then the lowest force error, is kept: the closed loop is very sensitive to small action errors,
     and more rounds do not reliably improve it.
 
@@ -138,16 +138,16 @@ def collect_dagger_round(env: ForceTrackingEnv, student: torch.nn.Module, teache
 
 
 def selection_score(actor: torch.nn.Module, env: ForceTrackingEnv, seed: int) -> dict:
-    """The evaluation protocol's task success and force MAE of ``actor`` on ``env``'s library (the evaluation's
-    force levels, or every trajectory of a library without them; reset noise only): what picks the DAgger round
-    that is kept."""
+    """The evaluation protocol's task success and force MAE of ``actor`` on every trajectory of ``env``'s library
+    (reset noise only): what picks the DAgger round that is kept. Every trajectory, not only the evaluation's force
+    levels: a local wipe round kept for 42 % on the 12 episodes at those levels succeeded 17 % on all 24 (another
+    reset seed), and two rounds before it 54 %."""
     def act(_: ForceTrackingEnv, obs: TensorDict) -> torch.Tensor:
         with torch.inference_mode():
             return actor(obs)
 
-    levels = TARGET_FORCES_N if np.isin(env.library.target_force_n, TARGET_FORCES_N).any() else None
     actor.eval()
-    return evaluate_force_tracking(env.skill, env.variant, env.library, act, seed=seed, targets=levels)
+    return evaluate_force_tracking(env.skill, env.variant, env.library, act, seed=seed, targets=None)
 
 
 def _regress(actor: torch.nn.Module, optimizer: torch.optim.Optimizer, data: TensorDict, target: torch.Tensor,

@@ -5,7 +5,8 @@ task success, force bias and MAE, the longest wipe stroke and the strokes per ep
 
     TAG=nocarry CARRY=0 OMP_NUM_THREADS=1 .venv/bin/python results/explorations/dagger_rounds.py
 
-Environment: TAG (required), PRESET (local), SKILL (wipe), SEED (0); settings: STEPS (imitation steps per round),
+Environment: TAG (required), PRESET (local), SKILL (wipe), SEED (0), LIBRARY (a library.parquet instead of the
+preset's stored one, e.g. from ``wipe_stroke_plan.py``); settings: STEPS (imitation steps per round),
 ROUNDS, BATCH, LR; teacher: FORCE (force P gain), CARRY (carry_time_constant_s; 0 = no carry); HIST_NOISE (std
 of noise on the action-history inputs during the regression). Needs the preset's TO library in .factory/store."""
 
@@ -17,10 +18,12 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import torch
 
 from opt2vla.control import teacher, training
 from opt2vla.control.env import ForceTrackingEnv
+from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import run_first_episodes
 from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.skills.success import CONTACT_THRESHOLD_N, evaluated_hands
@@ -58,7 +61,8 @@ settings = preset.fct_training.model_copy(
     }
 )
 print(tag, settings, gains, flush=True)
-lib = load_library(existing_library(preset.to_generation[skill], ".factory/store"))
+lib = (ReferenceLibrary(pq.read_table(os.environ["LIBRARY"])) if "LIBRARY" in os.environ
+       else load_library(existing_library(preset.to_generation[skill], ".factory/store")))
 out = Path(f".runs/dagger_rounds/{tag}")
 out.mkdir(parents=True, exist_ok=True)
 hand = evaluated_hands(skill)[0]
