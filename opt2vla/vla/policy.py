@@ -22,8 +22,6 @@ with zero tokens to a fixed length.
 Normalization statistics (mean/std of state and action, from the release's ``meta/stats.json``) are buffers of the
 policy, saved with its weights. The frozen encoders of the T-H variants are not saved (they are rebuilt from the
 installed wheels); C8's trained encoders are.
-
-Just over 300 lines: LeRobot's policy interface (config, policy, pre/post-processing) is one unit.
 """
 
 from __future__ import annotations
