@@ -8,7 +8,8 @@ task success, force bias and MAE, the longest wipe stroke and the strokes per ep
 Environment: TAG (required), PRESET (local), SKILL (wipe), SEED (0), LIBRARY (a library.parquet instead of the
 preset's stored one, e.g. from ``wipe_stroke_plan.py``); settings: STEPS (imitation steps per round),
 ROUNDS, BATCH, LR; teacher: FORCE (force P gain), CARRY (carry_time_constant_s; 0 = no carry); HIST_NOISE (std
-of noise on the action-history inputs during the regression). Needs the preset's TO library in .factory/store."""
+of noise on the action-history inputs during the regression); HIST_MASK=1: the action history is zeroed in every
+observation (the copycat check). Needs the preset's TO library in .factory/store."""
 
 import copy
 import dataclasses
@@ -138,6 +139,19 @@ if HIST_NOISE:
         return float(loss.detach())
 
     training._regress = noisy_regress
+if os.environ.get("HIST_MASK") == "1":
+    from opt2vla.control.observations import actor_columns
+
+    masked = actor_columns(Variant.FCT)["action_history"]
+    _orig_observe = ForceTrackingEnv._observe
+
+    def observe_without_action_history(self, s, ref):
+        """the actor (and the critic, which reads the same group) never sees its own previous actions"""
+        obs = _orig_observe(self, s, ref)
+        obs["policy"][:, masked] = 0.0
+        return obs
+
+    ForceTrackingEnv._observe = observe_without_action_history
 _sel = training.selection_score
 log = []
 
