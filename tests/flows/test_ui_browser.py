@@ -90,15 +90,20 @@ def _fill(driver: webdriver.Chrome, label: str, value: str) -> None:
 
 
 def _submit_and_wait(driver: webdriver.Chrome, ui: Served, run_name: str, shots: Path, prefix: str) -> None:
-    """Submit the form, follow the new run's link, and once the run has ended check the run page shows it
-    Completed. While it runs the browser waits on a blank page and the state is polled through the API: the run
-    page redraws its graph with software WebGL, which took a core from the run (the factory then outlasted the
-    timeout on two cores)."""
+    """Submit the form, find the run it created, and once the run has ended check its page shows it Completed.
+    While it runs the browser waits on a blank page and the state is polled through the API: the run page redraws
+    its graph with software WebGL, which took a core from the run (the factory then outlasted the timeout on two
+    cores)."""
     driver.save_screenshot(str(shots / f"{prefix}-1-form.png"))
     driver.find_element(By.XPATH, "//button[normalize-space()='Submit']").click()
-    link = _retry(lambda: driver.find_element(By.LINK_TEXT, run_name).get_attribute("href"), "the new run's link")
+
+    def created() -> str | None:  # through the API: the UI's toast with the run's link can pass before it is read
+        runs = ui.post("flow_runs/filter", {"flow_runs": {"name": {"any_": [run_name]}}})
+        return runs[0]["id"] if runs else None
+
+    run_id = wait_for(created, 60, f"the run {run_name} the form submitted")
     driver.get("about:blank")
-    run_id = link.rstrip("/").rsplit("/", 1)[-1]
+    link = f"{ui.ui}/runs/flow-run/{run_id}"
 
     def ended() -> str | None:
         state = ui.get(f"flow_runs/{run_id}")["state_name"]
