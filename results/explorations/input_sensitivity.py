@@ -3,7 +3,8 @@ library (every trajectory, seed 0, the evaluation's reset noise), every 10th con
 half: the mean change of the right-arm action when one input term is replaced by another environment's (the
 action history, the joint-position history, the end-effector targets) or when the right palm's target moves 2 cm
 forward, beside the teacher's own action change per 10 steps. A copycat student answers to its action history and
-hardly to where the reference goes.
+hardly to where the reference goes. Then, in closed loop (teacher, then student, executing their own actions),
+the spread of each right-arm action and the palm's travel over the episode's second half.
 
     OMP_NUM_THREADS=1 .venv/bin/python results/explorations/input_sensitivity.py ACTOR.pt [LIBRARY.parquet]
 
@@ -56,6 +57,26 @@ with torch.inference_mode():
             moved["policy"][:, columns["ref_ee_pos"].start + 3] += 0.02  # right palm target x (pelvis frame)
             changes["right palm target +2 cm"].append((actor(moved) - action).abs()[:, right].mean().item())
         obs, *_ = env.step(label)
-env.close()
+
+def second_half(drive) -> tuple[np.ndarray, float]:
+    """One episode per env with ``drive(obs)`` executed: over the episode's second half, the std of each right-arm
+    action (rad, mean over envs) and the right palm's mean horizontal travel (m)."""
+    obs, actions, palm = env.reset_all(), [], []
+    with torch.inference_mode():
+        for t in range(env.max_episode_length):
+            action = drive(obs)
+            if t >= env.max_episode_length // 2:
+                actions.append(np.asarray(action)[:, right])
+                palm.append(env.sim.sense().ee_pos[:, 1, :2].copy())
+            obs, *_ = env.step(torch.as_tensor(action, dtype=torch.float32))
+    travel = np.linalg.norm(np.diff(np.array(palm), axis=0), axis=-1).sum(0).mean()
+    return np.array(actions).std(0).mean(0), float(travel)
+
+
 for name, values in changes.items():
     print(f"{name}: {np.mean(values):.4f} rad")
+for who, drive in (("teacher", lambda obs: env.teacher_action()), ("student", lambda obs: actor(obs).numpy())):
+    spread, travel = second_half(drive)
+    print(f"{who} in the loop, second half: right-arm action std {np.round(spread, 3)} rad, palm travel "
+          f"{travel * 100:.1f} cm")
+env.close()

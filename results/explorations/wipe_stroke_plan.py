@@ -20,6 +20,7 @@ from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import replay_actor, run_first_episodes, teacher_actor
 from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
+from opt2vla.sim.batched import CONTROL_DT_S
 from opt2vla.skills.success import CONTACT_THRESHOLD_N
 from opt2vla.skills.wipe import wipe_strokes
 from opt2vla.trajopt import plans
@@ -57,7 +58,7 @@ def score(act) -> dict:
         force, xy = np.asarray(o.palm_force_n)[:, 1], np.asarray(o.ee_pos)[:, 1, :2]
         strokes = wipe_strokes(xy, force > CONTACT_THRESHOLD_N, np.array([1.0, 0.0]))
         longest.append(max([s.length_m for s in strokes], default=0.0))
-        speeds.append(float(np.percentile(np.linalg.norm(np.diff(xy, axis=0), axis=1), 95)) / 0.005)
+        speeds.append(float(np.percentile(np.linalg.norm(np.diff(xy, axis=0), axis=1), 95)) / CONTROL_DT_S)
     return {"success": float(np.mean([o.success for o in outcomes])),
             "mae_n": float(np.mean([o.mae_n for o in outcomes if o.mae_n is not None])),
             "falls": float(np.mean([o.fell for o in outcomes])),
