@@ -19,7 +19,7 @@ from tensordict import TensorDict
 
 from opt2vla.control.delay import ActionDelay
 from opt2vla.control.history import History
-from opt2vla.control.observations import HISTORY, group_terms
+from opt2vla.control.observations import HISTORY, LEAD_TIMES_S, group_terms
 from opt2vla.control.randomization import observation_noise, sample_episode
 from opt2vla.control.references import ReferenceLibrary, ReferenceSample
 from opt2vla.control.rewards import RewardInputs, rewards
@@ -172,6 +172,7 @@ class ForceTrackingEnv(VecEnv):
             "joint_pos_history": self._joint_history.flat(),
             "joint_vel": s.joint_vel + noise["joint_vel"],
             "ref_ee_pos": in_base_frame(ref.ee_pos, s.base_pos, s.base_quat) + self._ee_command_offset,
+            "ref_ee_motion": self._ee_motion_ahead(ref, s),
             "action_history": self._action_history.flat(),
             "arm_torque": s.arm_torque,
             "ref_contact_force": ref.contact_force_n + self._force_command_offset,
@@ -190,6 +191,14 @@ class ForceTrackingEnv(VecEnv):
         }
         return TensorDict({group: torch.from_numpy(np.concatenate([values[t.name] for t in terms], 1)).float()
                            for group, terms in self._terms.items()}, batch_size=[self.num_envs])
+
+    def _ee_motion_ahead(self, ref: ReferenceSample, s: Sensing) -> np.ndarray:
+        """How far the end-effector targets move over each of ``LEAD_TIMES_S``, in the base frame (N, 12 x leads);
+        the episode's command offset cancels."""
+        rot = quat_to_matrix(s.base_quat)
+        return np.concatenate([
+            np.einsum("nji,nkj->nki", rot, self.library.ee_pos(self._trajectory, self._t + lead) - ref.ee_pos)
+            .reshape(self.num_envs, -1) for lead in LEAD_TIMES_S], 1)
 
     def get_observations(self) -> TensorDict:
         return self._obs

@@ -4,6 +4,13 @@ Rows read like the table: name, dimension, actor, critic. The table notes become
 body joint torque, reference upper-body torque, contact force, reference contact force) are absent from the MO
 controller; the ``to_torque`` row (reference upper-body torque) is absent from FC as well. The actor group is what
 rsl-rl calls "policy"; the critic reads it plus the "privileged" group.
+
+One row is ours, not the paper's: ``ref_ee_motion``, how far each end-effector target moves over the next
+``LEAD_TIMES_S`` (base frame). It stays deployable: the VLA's chunk holds the commands ahead (50 Hz commands, a
+16-command chunk renewed every 10, so at least 6 commands, 120 ms, ahead). Without it the wipe student copied its
+own action history and barely answered the moving target (its palm travelled 3 cm where the teacher's travelled
+22 cm); with it, local wipe DAgger reached 79 % success after three rounds where it had reached 17 %
+(``results/README.md``, "The wipe student").
 """
 
 from __future__ import annotations
@@ -14,6 +21,8 @@ from opt2vla.robot import g1_constants as g1
 from schemas.control import Variant, variant_includes
 
 HISTORY = 10
+LEAD_TIMES_S = (0.04, 0.08, 0.12)
+"""The lead times of ``ref_ee_motion``: 2, 4 and 6 of the VLA's 50 Hz commands."""
 N_JOINTS = len(g1.JOINT_NAMES)
 N_ARM = len(g1.ARM_JOINT_NAMES)
 
@@ -38,6 +47,7 @@ OBSERVATION_TABLE: tuple[ObsTerm, ...] = (
     ObsTerm("joint_pos_history", HISTORY * N_JOINTS, actor=True, critic=True),
     ObsTerm("joint_vel", N_JOINTS, actor=True, critic=True),
     ObsTerm("ref_ee_pos", 12, actor=True, critic=True),
+    ObsTerm("ref_ee_motion", 12 * len(LEAD_TIMES_S), actor=True, critic=True),
     ObsTerm("action_history", HISTORY * N_JOINTS, actor=True, critic=True),
     ObsTerm("arm_torque", N_ARM, actor=True, critic=True, force=True),
     ObsTerm("ref_contact_force", 2, actor=True, critic=True, force=True),

@@ -10,6 +10,7 @@ velocity in the base frame.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,8 +87,10 @@ class ReferenceLibrary:
     def duration_s(self, index: np.ndarray) -> np.ndarray:
         return (self.n_knots[index] - 1) * self.knot_dt_s
 
-    def sample(self, index: np.ndarray, t_s: np.ndarray) -> ReferenceSample:
-        """References of trajectories ``index`` (N,) at times ``t_s`` (N,)."""
+    def _interpolation(self, index: np.ndarray, t_s: np.ndarray) -> tuple[
+            np.ndarray, np.ndarray, np.ndarray, np.ndarray, Callable[[np.ndarray], np.ndarray]]:
+        """The knots around times ``t_s`` (N,) of trajectories ``index`` (N,), their weight, and a linear
+        interpolation of any padded per-knot array (the last knot is held after the end)."""
         index = np.asarray(index)
         position = np.clip(np.asarray(t_s, dtype=float) / self.knot_dt_s, 0.0, self.n_knots[index] - 1.0)
         k0 = np.minimum(np.floor(position).astype(int), self.n_knots[index] - 1)
@@ -98,6 +101,15 @@ class ReferenceLibrary:
             a, b = values[index, k0], values[index, k1]
             return a + (b - a) * w.reshape(-1, *([1] * (a.ndim - 1)))
 
+        return index, k0, k1, w, lerp
+
+    def ee_pos(self, index: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+        """The end-effector references (N, 4, 3) of trajectories ``index`` at times ``t_s``."""
+        return self._interpolation(index, t_s)[-1](self._ee_pos)
+
+    def sample(self, index: np.ndarray, t_s: np.ndarray) -> ReferenceSample:
+        """References of trajectories ``index`` (N,) at times ``t_s`` (N,)."""
+        index, k0, k1, w, lerp = self._interpolation(index, t_s)
         quat = lerp(self._base_quat)
         return ReferenceSample(
             base_pos=lerp(self._base_pos),

@@ -25,7 +25,7 @@ import torch
 from tensordict import TensorDict
 
 from opt2vla.control.env import ForceTrackingEnv
-from opt2vla.control.observations import actor_columns
+from opt2vla.control.observations import LEAD_TIMES_S, actor_columns
 from opt2vla.control.references import ReferenceLibrary, ReferenceSample
 from opt2vla.control.rollout import Actor, run_first_episodes
 from opt2vla.dataset.mcap_log import ControlLog
@@ -90,10 +90,17 @@ class HorizonLibrary(ReferenceLibrary):
         return super().duration_s(index) + self.extra_s
 
 
-def _command_columns(variant: Variant) -> tuple[slice, slice]:
-    """Where ``ref_ee_pos`` (12) and ``ref_contact_force`` (2) sit in the actor's observation."""
+def _command_columns(variant: Variant) -> tuple[slice, slice, slice]:
+    """Where ``ref_ee_pos`` (12), ``ref_ee_motion`` (12 x leads) and ``ref_contact_force`` (2) sit in the actor's
+    observation."""
     columns = actor_columns(variant)
-    return columns["ref_ee_pos"], columns["ref_contact_force"]
+    return columns["ref_ee_pos"], columns["ref_ee_motion"], columns["ref_contact_force"]
+
+
+LEAD_COMMANDS = tuple(round(lead / (CONTROL_STEPS_PER_COMMAND * CONTROL_DT_S)) for lead in LEAD_TIMES_S)
+"""``ref_ee_motion``'s lead times in the chunk's commands (2, 4, 6): the chunk always holds them (an inference
+every 10 of its 16 commands)."""
+assert COMMANDS_PER_INFERENCE - 1 + max(LEAD_COMMANDS) < CHUNK, "the chunk must hold the motion ahead of its commands"
 
 
 class _ClosedLoop:
@@ -102,13 +109,14 @@ class _ClosedLoop:
     def __init__(self, env: ForceTrackingEnv, controller: Actor, planner: Planner | None, prompts: list[str],
                  log: bool):
         self.env, self.controller, self.planner, self.prompts = env, controller, planner, prompts
-        self.ee_cols, self.force_cols = _command_columns(env.variant)
+        self.ee_cols, self.motion_cols, self.force_cols = _command_columns(env.variant)
         self.step = 0
         self.start_step = math.ceil(INITIALIZATION_S / CONTROL_DT_S - 1e-9)
         self.states: list[np.ndarray] = []  # 50 Hz, (N, 78) each
         self.issued: list[np.ndarray] = []  # per control step, (N, 2)
         self.chunk: np.ndarray | None = None
         self.command = np.zeros((env.num_envs, 14))
+        self.motion = np.zeros((env.num_envs, self.motion_cols.stop - self.motion_cols.start))
         self.command_base = np.tile([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], (env.num_envs, 1))
         self.views = SimulationViews(env.sim) if planner is not None or log else None
         self.camera = CameraRenderer(env.sim.model) if planner is not None else None
@@ -148,9 +156,13 @@ class _ClosedLoop:
             if k % COMMANDS_PER_INFERENCE == 0:
                 batch = {STATE_KEY: self._history(), CAMERA_KEY: self._images(), "task": self.prompts}
                 self.chunk = np.asarray(self.planner(batch), dtype=float)
-            self.command = self.chunk[:, min(k % COMMANDS_PER_INFERENCE, CHUNK - 1)]
+            i = k % COMMANDS_PER_INFERENCE
+            self.command = self.chunk[:, i]
+            self.motion = np.concatenate([self.chunk[:, i + lead, :12] - self.command[:, :12]
+                                          for lead in LEAD_COMMANDS], 1)
         if self.planner is not None and vla_step >= 0:
             policy_obs[:, self.ee_cols] = torch.from_numpy(self.command[:, :12]).float()
+            policy_obs[:, self.motion_cols] = torch.from_numpy(self.motion).float()
             policy_obs[:, self.force_cols] = torch.from_numpy(self.command[:, 12:]).float()
         self.issued.append(self.command[:, 12:].copy())
         self.step += 1

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from opt2vla.control.observations import actor_columns
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import teacher_actor
 from opt2vla.dataset.mcap_log import read_topics, write_episode_mcap
@@ -14,6 +15,7 @@ from opt2vla.evaluation.closed_loop import (
     COMMANDS_PER_INFERENCE,
     CONTROL_STEPS_PER_COMMAND,
     INITIALIZATION_S,
+    LEAD_COMMANDS,
     ClosedLoopEpisode,
     run_closed_loop,
 )
@@ -23,6 +25,7 @@ from opt2vla.evaluation.score import palm_error_series, palm_force_series
 from opt2vla.sim.batched import CONTROL_DT_S
 from opt2vla.trajopt.library import Case, solve_group, tables
 from opt2vla.vla.policy import Opt2VlaConfig, Opt2VlaPolicy
+from schemas.control import Variant
 from schemas.skills import BoxPickupParams, ShelfPushParams, WipeParams
 from schemas.trajopt import TrajOptConfig
 
@@ -68,7 +71,13 @@ class _CountingPlanner:
 def test_commands_switch_to_the_planner_after_the_initialization_at_5_and_50_hz(tmp_path) -> None:
     library = _library("wipe")
     planner = _CountingPlanner()
-    [run] = run_closed_loop("wipe", library, teacher_actor, planner, [EPISODE], seed=123, log=True)
+    seen_motion = []
+
+    def controller(env, obs):  # the teacher, keeping the target motion the controller is shown
+        seen_motion.append(obs["policy"][0, actor_columns(Variant.FCT)["ref_ee_motion"]].double().numpy())
+        return teacher_actor(env, obs)
+
+    [run] = run_closed_loop("wipe", library, controller, planner, [EPISODE], seed=123, log=True)
     trace = run.trace
     steps = len(trace.issued_force_n)
     duration = library.duration_s(np.array([0]))[0]
@@ -77,6 +86,11 @@ def test_commands_switch_to_the_planner_after_the_initialization_at_5_and_50_hz(
     assert len(planner.batches) == int(np.ceil(steps / per_inference))
     for i in range(len(planner.chunks)):  # every control step of inference i issues that chunk's force
         np.testing.assert_allclose(trace.issued_force_n[i * per_inference:(i + 1) * per_inference], 7.0 + i)
+    start = round(INITIALIZATION_S / CONTROL_DT_S)
+    step = start + per_inference + 3 * CONTROL_STEPS_PER_COMMAND  # the second chunk's fourth command
+    chunk = planner.chunks[1][0, :, :12].double().numpy()
+    ahead = np.concatenate([chunk[3 + lead] - chunk[3] for lead in LEAD_COMMANDS])
+    np.testing.assert_allclose(seen_motion[step], ahead, atol=1e-5)  # the target's motion ahead, from the chunk
     batch = planner.batches[1]
     assert batch["observation.state"].shape == (1, 10, 78) and batch["observation.images.chest"].shape == (
         1, 3, 240, 320)
@@ -84,7 +98,7 @@ def test_commands_switch_to_the_planner_after_the_initialization_at_5_and_50_hz(
     history = planner.batches[0]["observation.state"][0]
     assert not torch.equal(history[-1], history[0])  # 1.8 s of states: the history is filled
 
-    start = round(INITIALIZATION_S / CONTROL_DT_S)  # the log holds the initialization too, with what was issued
+    # the log holds the initialization too, with what was issued
     np.testing.assert_allclose(run.log.force_ref[start:], trace.issued_force_n)
     np.testing.assert_allclose(run.log.palm_force[start:], trace.measured_force_n)
     assert len(run.jpegs) == len(planner.batches) and run.jpegs[0][0] == pytest.approx(INITIALIZATION_S)
