@@ -15,7 +15,7 @@ def test_smoke_training_exports_a_policy_that_runs(library, tmp_path):
     assert len(result.curves["reward_per_step"]) == 2 and np.isfinite(result.curves["reward_per_step"]).all()
     assert torch.load(result.checkpoint, weights_only=False)["iter"] == 2  # the PPO iterations run, counted
     policy = torch.jit.load(str(result.policy_jit))
-    action = policy(torch.zeros(1, 630))  # MO actor: 646 minus the arm torque (14) and force command (2)
+    action = policy(torch.zeros(1, 666))  # MO actor: 646 + ref_ee_motion (36) - arm torque (14) - force command (2)
     assert action.shape == (1, 29)
 
 

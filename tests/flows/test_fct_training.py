@@ -31,7 +31,9 @@ def test_fct_training_trains_exports_and_caches(prefect_api, tmp_path):
     folder = tmp_path / "fetched"
     open_store(store).get_file(f"{ref.key_prefix}policy.onnx", folder / "policy.onnx")
     open_store(store).get_file(f"{ref.key_prefix}policy.pt", folder / "policy.pt")
-    obs = np.random.default_rng(0).normal(size=(3, 630)).astype(np.float32)
+    from opt2vla.control.observations import group_dims
+
+    obs = np.random.default_rng(0).normal(size=(3, group_dims(Variant.MO)["policy"])).astype(np.float32)
     session = ReferenceEvaluator(onnx.load(str(folder / "policy.onnx")))
     onnx_action = session.run(None, {session.input_names[0]: obs})[0]
     torch_action = torch.jit.load(str(folder / "policy.pt"))(torch.from_numpy(obs)).detach().numpy()
