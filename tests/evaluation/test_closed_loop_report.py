@@ -3,10 +3,12 @@ the closed-loop tables aggregate scored episodes with early-terminated and windo
 
 from __future__ import annotations
 
+import copy
 import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from opt2vla.evaluation.closed_loop_report import (
@@ -32,6 +34,17 @@ def test_ten_scenes_per_prompt_each_appearance_twice(library) -> None:
         assert all(e.prompt.startswith("Pick up the box") for e in episodes)
     assert [e.appearance for e in scenes["gentle"]] == [e.appearance for e in scenes["strong"]]
     assert {e.trajectory for e in scenes["gentle"]} == {0} and {e.trajectory for e in scenes["strong"]} == {1}
+
+
+def test_scenes_are_placements_with_a_reference_for_every_prompt(library) -> None:
+    """A heavy box's placement whose lightest grip is firm is left out: its gentle episode could not pass."""
+    both = copy.copy(library)
+    light, heavy = ({**library.scenes[0], "box_mass_kg": mass} for mass in (1.0, 2.0))
+    both.scenes = [light, light, light, heavy, heavy]
+    both.target_force_n = np.array([3.0, 10.0, 17.0, 10.0, 17.0])
+    scenes = scene_set("box_pickup", both)
+    assert {band: {e.trajectory for e in episodes} for band, episodes in scenes.items()} == {
+        "gentle": {0}, "firm": {1}, "strong": {2}}
 
 
 def _score(task: bool, band: bool, mean: bool, windows: int = 1, early: bool = False) -> EpisodeScore:
