@@ -3,11 +3,13 @@ an unchanged rebuild reuses everything; a killed shard leaves nothing and its re
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
 import uuid
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -94,6 +96,10 @@ def test_a_killed_shard_leaves_nothing_and_its_rerun_records_the_same_episodes(p
     assert list_artifacts(open_store(str(store)), "rollouts") == []
     rerun = _run(args, env)
     assert rerun.returncode == 0, rerun.stderr[-3000:]
+    # the uninterrupted run to compare with: the same TO and FCT inputs, the rollouts recorded afresh
+    shutil.copytree(store, tmp_path / "clean", ignore=lambda folder, names: ["rollouts"] if "rollouts" in names
+                    and Path(folder).name == "artifacts" else [])
+    assert list_artifacts(open_store(str(tmp_path / "clean")), "rollouts") == []
     clean = _run([*args[:-1], str(tmp_path / "clean")], env)
     assert clean.returncode == 0, clean.stderr[-3000:]
     [a] = list_artifacts(open_store(str(store)), "rollouts")
