@@ -1,0 +1,87 @@
+"""Exploration, not a factory command: a local shelf FCT student distilled with one change to DAgger, then scored by
+the evaluation protocol (reset noise only, seed 0, the library's trajectories at 5/10/15/20 N). The preset's
+settings otherwise (`stage fct --preset local`: 64 envs, 3 rounds of 1000 steps, seed 0). Changes:
+
+* ``weighted``: the regression's squared error weighted 5x on the samples where the reference asks the pushing hand
+  for force, so the fit is most precise where the force is set;
+* ``integrating``: where a student drives, the teacher's force integral keeps integrating the measured force error
+  instead of following the executed action (``PrivilegedTeacher.follow``), so a hovering hand gets labels that push
+  by the integral's whole accumulated amount rather than one step's increment.
+
+    OMP_NUM_THREADS=1 .venv/bin/python results/explorations/shelf_dagger_variants.py \
+        .factory/store 5309240a weighted .runs/shelf_weighted
+
+Arguments: the store folder, a prefix of the local shelf TO library's digest, the change, an output folder."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import torch
+
+from opt2vla.control import teacher, training
+from opt2vla.control.observations import actor_columns
+from opt2vla.control.references import ReferenceLibrary
+from opt2vla.control.rollout import policy_actor
+from opt2vla.evaluation.force_tracking import evaluate_force_tracking
+from schemas.control import PPOSettings, Variant
+from schemas.presets import get_preset
+
+PUSHING_HAND_FORCE = actor_columns(Variant.FCT)["ref_contact_force"].start + 1  # the right hand's column
+FORCE_SAMPLE_WEIGHT = 5.0
+
+
+def weighted_regress(actor: torch.nn.Module, optimizer: torch.optim.Optimizer, data, target: torch.Tensor,
+                     settings: PPOSettings, generator: torch.Generator) -> float:
+    """``training._regress`` with the squared error weighted where the pushing hand is asked for force."""
+    actor.train()
+    loss, steps = torch.tensor(float("nan")), 0
+    while steps < settings.imitation_steps:
+        for ids in torch.randperm(len(target), generator=generator).split(settings.imitation_batch_size):
+            batch = data[ids]
+            weight = 1.0 + (FORCE_SAMPLE_WEIGHT - 1.0) * (batch["policy"][:, PUSHING_HAND_FORCE] > 0.1).float()
+            loss = (weight[:, None] * (actor(batch) - target[ids]) ** 2).mean() / weight.mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            steps += 1
+            if steps == settings.imitation_steps:
+                break
+    return float(loss.detach())
+
+
+def integrating_follow():
+    following = teacher.PrivilegedTeacher.follow
+
+    def follow(self: teacher.PrivilegedTeacher, executed: np.ndarray, ids: np.ndarray) -> None:
+        kept = self._force_integral.copy()
+        following(self, executed, ids)
+        self._force_integral[ids] = kept[ids]
+
+    return follow
+
+
+def main(store: str, library_prefix: str, change: str, out: str) -> None:
+    if change == "weighted":
+        training._regress = weighted_regress
+    elif change == "integrating":
+        teacher.PrivilegedTeacher.follow = integrating_follow()
+    else:
+        raise SystemExit(f"change {change!r}: give weighted or integrating")
+    (path,) = Path(store, "artifacts", "to_generation").glob(f"{library_prefix}*/library.parquet")
+    library = ReferenceLibrary(pq.read_table(path))
+    result = training.train_controller("shelf_push", Variant.FCT, library, get_preset("local").fct_training,
+                                       Path(out), seed=0)
+    print("per round:", {k: [round(x, 4) for x in v] for k, v in result.curves.items() if v}, flush=True)
+    scored = evaluate_force_tracking("shelf_push", Variant.FCT, library,
+                                     policy_actor(torch.jit.load(str(result.policy_jit))), seed=0)
+    held = [e for e in scored["records"] if e["measured_mean_n"] is not None]
+    hovering = np.mean([e["measured_mean_n"] < 0.25 * e["target_force_n"] for e in held])
+    print(f"{change}: success {scored['success_rate']:.0%}, force MAE {scored['mae_n']:.2f} ± {scored['std_n']:.2f} N, "
+          f"falls {scored['fall_rate']:.0%}, hovering (under a quarter of the target) {hovering:.0%} "
+          f"of {len(held)} episodes")
+
+
+if __name__ == "__main__":
+    main(*sys.argv[1:5])
