@@ -36,11 +36,16 @@ def pooled_issued_means(library: ReferenceLibrary, skill: str, index: int) -> li
 
 def main(store: str, skill: str, digest_prefix: str) -> None:
     (path,) = Path(store, "artifacts", "to_generation").glob(f"{digest_prefix}*/library.parquet")
-    library = ReferenceLibrary(pq.read_table(path))
+    report(ReferenceLibrary(pq.read_table(path)), skill, path.parent.name[:12])
+
+
+def report(library: ReferenceLibrary, skill: str, name: str) -> None:
+    """Print, per target force, the pooled issued mean and the bands it reaches; per prompt, the scene set's
+    references inside its band."""
     by_force: dict[float, list[float]] = {}
     for index, target in enumerate(library.target_force_n):
         by_force.setdefault(float(target), []).extend(pooled_issued_means(library, skill, index))
-    print(f"{skill} {path.parent.name[:12]}: target force -> pooled issued mean over the windows (N), bands reached")
+    print(f"{skill} {name}: target force -> pooled issued mean over the windows (N), bands reached")
     for target, means in sorted(by_force.items()):
         mean = float(np.mean(means))
         print(f"  {target:5.1f} N -> {mean:5.2f} N (min {min(means):.2f}, max {max(means):.2f})  "
