@@ -9,7 +9,8 @@ Environment: TAG (required), PRESET (local), SKILL (wipe), SEED (0), LIBRARY (a 
 preset's stored one, e.g. from ``wipe_stroke_plan.py``); settings: STEPS (imitation steps per round),
 ROUNDS, BATCH, LR; teacher: FORCE (force P gain), CARRY (carry_time_constant_s; 0 = no carry); HIST_NOISE (std
 of noise on the action-history inputs during the regression); HIST_MASK=1: the action history is zeroed in every
-observation (the copycat check). Needs the preset's TO library in .factory/store."""
+observation (the copycat check); ARM_HZ: the arm PD's natural frequency (default 20 Hz; a more compliant arm turns
+an action error into less force error). Needs the preset's TO library in .factory/store."""
 
 import copy
 import dataclasses
@@ -27,6 +28,7 @@ from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import run_first_episodes
 from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
+from opt2vla.robot import g1_constants
 from opt2vla.skills.success import CONTACT_THRESHOLD_N, evaluated_hands
 from opt2vla.skills.wipe import wipe_strokes
 from schemas.control import ControlEnvConfig, Variant
@@ -39,6 +41,8 @@ gains = dataclasses.replace(
     force=float(os.environ.get("FORCE", 0.6)),
     carry_time_constant_s=float(os.environ.get("CARRY", 0.2)),
 )
+if "ARM_HZ" in os.environ:  # before any model is built: the MuJoCo actuators, the env's and the teacher's kp
+    g1_constants.PD_NATURAL_FREQUENCY_HZ["arms"] = float(os.environ["ARM_HZ"])
 _orig = teacher.PrivilegedTeacher.__init__
 
 
