@@ -125,7 +125,7 @@ class Skill(ABC):
     """Force is scored only over the reference's last seconds (pickup: the hold); None: wherever it is held."""
     horizon_after_reference_s: ClassVar[float] = 0.0
     """How long a closed-loop episode runs past the reference's end. The paper's horizons are 20 s (pickup), 15 s
-    (shelf) and the reference endpoint (wipe) for its ~15 s references; ours are 4.6-6.2 s long, and a pickup's 2 s
+    (shelf) and the reference endpoint (wipe) for its ~15 s references; ours are 5.6-9.2 s long, and a pickup's 2 s
     of slack give a late grip time to lift, as the paper's 20 s do."""
 
     @property

@@ -31,11 +31,19 @@ PALM_FACING = {"left": face_rotation(FORWARD, (0.0, -1.0, 0.0)), "right": face_r
 """Palms facing each other across a box."""
 BACK_FACING_RIGHT = face_rotation(FORWARD, (0.0, -1.0, 0.0))
 
-WIPE_STROKE_HALF_M = 0.05
-WIPE_STROKE_PERIOD_S = 1.2
+WIPE_STROKE_HALF_M = 0.06
+WIPE_STROKE_PERIOD_S = 2.0
+"""A 12 cm stroke at 2 s per back-and-forth. At 1.2 s (10 cm asked, 0.26 m/s peak) the TO's palm covered ~6 cm, so
+the 5 cm success test left a student tracking 85 % of the motion no margin (the bench wipe oracle passed the closed
+loop's task gate in 12 of 30 episodes); at this speed the TO strokes ~10 cm and a DAgger student ~9.8 cm
+(``results/README.md``, "Wipe: a stroke that reaches its amplitude")."""
 WIPE_STROKES = 2
 WIPE_CENTER_XY_M = np.array([0.40, -0.16])
 PICKUP_LIFT_M = 0.10
+SHELF_HOLD_S = 5.0
+"""How long the box is pressed against the wall. The closed loop's band gate pools the issued force over the command
+window, which also holds the push at the box's friction force (1.9 s at ~4 N): with a 2 s hold a 17.5 N reference
+pooled to ~12 N, below the strong prompt's band on every scene; with 5 s, to 13.8 N (``prompt_band_ceiling.py``)."""
 SHELF_BOX_FRICTION = shelf_push.BOX_FRICTION
 SHELF_HAND_CLEARANCE_M = 0.09  # hand half-width (5.3 cm) plus margin above the box top
 SHELF_APPROACH_CLEARANCE_M = 0.08  # beside the box face before contact: the hand half-thickness (3.3 cm) plus a
@@ -176,7 +184,7 @@ def shelf_plan(robot: TrajOptRobot, params: ShelfPushParams, force_n: float) -> 
               {"right": touching(HandContact(push_force, axis, face="back"))}, faces),
         Phase("push", push_s, {"left": left, "right": min_jerk(touch, at_wall, push_s)}, rot,
               {"right": HandContact(push_force, axis, face="back", ramp_s=0.2)}, faces),
-        Phase("hold", 2.0, {"left": left, "right": hold(at_wall)}, rot,
+        Phase("hold", SHELF_HOLD_S, {"left": left, "right": hold(at_wall)}, rot,
               {"right": HandContact(np.array([0.0, force_n, 0.0]), axis, face="back", ramp_s=0.5,
                                     ramp_from_n=push_force)}, faces),
     ]

@@ -2,13 +2,13 @@
 (the last phase of ``opt2vla/trajopt/plans.py``'s ``shelf_plan``, patched in this process), then score the
 privileged teacher and the open-loop replay on every trajectory (seed 0, the evaluation's reset noise: task success,
 force MAE over the sustained window, falls) and print the closed loop's band ceiling on the new references
-(``prompt_band_ceiling.py``). The shelf's strong prompt cannot pass its band with a 2 s hold: the 1.9 s push at the
-box's friction force pulls the pooled command below 12 N. Writes ``.runs/shelf_plan/<TAG>/library.parquet`` (for
-``dagger_rounds.py SKILL=shelf_push LIBRARY=...``) and ``teacher.json``.
+(``prompt_band_ceiling.py``). The shelf's strong prompt could not pass its band with the former 2 s hold: the 1.9 s
+push at the box's friction force pulled the pooled command below 12 N (``plans.SHELF_HOLD_S`` is now 5 s). Writes
+``.runs/shelf_plan/<TAG>/library.parquet`` (for ``dagger_rounds.py SKILL=shelf_push LIBRARY=...``) and ``teacher.json``.
 
     TAG=hold5 HOLD=5.0 OMP_NUM_THREADS=1 .venv/bin/python results/explorations/shelf_hold_plan.py
 
-Environment: TAG (required), PRESET (local), HOLD (the hold's duration, s)."""
+Environment: TAG (required), PRESET (local), HOLD (the hold's duration, s; default ``plans.SHELF_HOLD_S``)."""
 
 import dataclasses
 import json
@@ -30,7 +30,7 @@ from schemas.control import ControlEnvConfig, Variant
 from schemas.presets import get_preset
 
 tag, preset = os.environ["TAG"], get_preset(os.environ.get("PRESET", "local"))
-hold_s = float(os.environ.get("HOLD", 2.0))
+hold_s = float(os.environ.get("HOLD", plans.SHELF_HOLD_S))
 original_plan = plans.shelf_plan
 
 

@@ -40,7 +40,9 @@ def test_wipe_trajectories_are_valid_and_press_at_the_prescribed_force(wipe_resu
 
 
 def test_force_retargeting_is_exact_for_the_dynamics(wipe_results):
-    """Shifting the torques by -J^T df (base wrench taken by the feet) gives the new forces at the same motion."""
+    """Shifting the torques by -J^T df (base wrench taken by the feet) gives the new forces at the same motion: each
+    knot's force moves by exactly df from the warm start's own (which tracks its reference within the solver's
+    force residual, ~0.01 N on a stroke)."""
     (low_case, low), _ = wipe_results
     robot = trajopt_robot()
     phases = plans.wipe_plan(robot, low_case.scene, 14.0)
@@ -51,9 +53,12 @@ def test_force_retargeting_is_exact_for_the_dynamics(wipe_results):
     gaps = max(np.abs(m.state.diff(d.xnext, x)).max()
                for m, d, x in zip(problem.runningModels, problem.runningDatas, xs[1:], strict=True))
     assert gaps < 1e-6
-    forces = [d.differential.multibody.contacts.contacts.todict()["right_palm"].f.linear[2]
-              for d, (name, _) in zip(problem.runningDatas, labels, strict=False) if name == "stroke"]
-    np.testing.assert_allclose(forces, 14.0, atol=1e-3)
+    stroke = [k for k, (name, _) in enumerate(labels[:-1]) if name == "stroke"]
+    forces = [problem.runningDatas[k].differential.multibody.contacts.contacts.todict()["right_palm"].f.linear[2]
+              for k in stroke]
+    shifted = low.hand_force_n[stroke, 1] + 14.0 - low.hand_force_ref_n[stroke, 1]
+    np.testing.assert_allclose(forces, shifted, atol=1e-6)
+    np.testing.assert_allclose(forces, 14.0, atol=0.05)
 
 
 def test_a_grip_too_weak_for_the_box_is_rejected_with_a_reason():
