@@ -13,20 +13,13 @@ Environment: TAG (required), PRESET (local), HOLD (the hold's duration, s; defau
 import dataclasses
 import json
 import os
-import time
 from pathlib import Path
 
-import numpy as np
-import pyarrow.parquet as pq
+from plan_library import run_every_trajectory, solve_library
 from prompt_band_ceiling import report as band_ceiling
 
-from opt2vla.control.env import ForceTrackingEnv
-from opt2vla.control.references import ReferenceLibrary
-from opt2vla.control.rollout import replay_actor, run_first_episodes, teacher_actor
-from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
+from opt2vla.control.rollout import replay_actor, teacher_actor
 from opt2vla.trajopt import plans
-from opt2vla.trajopt.library import case_groups, solve_group, tables
-from schemas.control import ControlEnvConfig, Variant
 from schemas.presets import get_preset
 
 tag, preset = os.environ["TAG"], get_preset(os.environ.get("PRESET", "local"))
@@ -43,27 +36,12 @@ def longer_hold(robot, params, force_n):
 plans.shelf_plan = longer_hold
 out = Path(f".runs/shelf_plan/{tag}")
 out.mkdir(parents=True, exist_ok=True)
-start = time.monotonic()
-config = preset.to_generation["shelf_push"]
-results = [r for group in case_groups(config) for r in solve_group(group, config.solver)]
-knots, _ = tables(results)
-pq.write_table(knots, out / "library.parquet")
-library = ReferenceLibrary(knots)
-print(f"hold {hold_s} s: solved {len(library)} trajectories in {time.monotonic() - start:.0f} s", flush=True)
+library = solve_library(preset, "shelf_push", out)
+print(f"hold {hold_s} s", flush=True)
 
 
 def score(act) -> dict:
-    index = np.arange(len(library))
-    env = ForceTrackingEnv("shelf_push", library, Variant.FCT, len(index),
-                           ControlEnvConfig(randomization=EVALUATION_RANDOMIZATION), seed=0, trajectories=index)
-    try:
-        outcomes = run_first_episodes(env, act)
-    finally:
-        env.close()
-    return {"success": float(np.mean([o.success for o in outcomes])),
-            "mae_n": float(np.mean([o.mae_n for o in outcomes if o.mae_n is not None])),
-            "falls": float(np.mean([o.fell for o in outcomes])),
-            "episode_s": float(library.n_knots.max() * library.knot_dt_s)}
+    return run_every_trajectory("shelf_push", library, act)[1]
 
 
 summary = {"hold_s": hold_s, "teacher": score(teacher_actor), "replay": score(replay_actor)}

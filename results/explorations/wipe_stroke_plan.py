@@ -10,22 +10,16 @@ Environment: TAG (required), PRESET (local), HALF (stroke half-amplitude, m), PE
 
 import json
 import os
-import time
 from pathlib import Path
 
 import numpy as np
-import pyarrow.parquet as pq
+from plan_library import run_every_trajectory, solve_library
 
-from opt2vla.control.env import ForceTrackingEnv
-from opt2vla.control.references import ReferenceLibrary
-from opt2vla.control.rollout import replay_actor, run_first_episodes, teacher_actor
-from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
+from opt2vla.control.rollout import replay_actor, teacher_actor
 from opt2vla.sim.batched import CONTROL_DT_S
 from opt2vla.skills.success import CONTACT_THRESHOLD_N
 from opt2vla.skills.wipe import wipe_strokes
 from opt2vla.trajopt import plans
-from opt2vla.trajopt.library import case_groups, solve_group, tables
-from schemas.control import ControlEnvConfig, Variant
 from schemas.presets import get_preset
 
 tag, preset = os.environ["TAG"], get_preset(os.environ.get("PRESET", "local"))
@@ -36,35 +30,19 @@ out = Path(f".runs/wipe_plan/{tag}")
 out.mkdir(parents=True, exist_ok=True)
 print(tag, plans.WIPE_STROKE_HALF_M, plans.WIPE_STROKE_PERIOD_S, plans.WIPE_STROKES, flush=True)
 
-start = time.monotonic()
-config = preset.to_generation["wipe"]
-results = [r for group in case_groups(config) for r in solve_group(group, config.solver)]
-knots, stats = tables(results)
-pq.write_table(knots, out / "library.parquet")
-library = ReferenceLibrary(knots)
-print(f"solved {len(library)} trajectories in {time.monotonic() - start:.0f} s", flush=True)
+library = solve_library(preset, "wipe", out)
 
 
 def score(act) -> dict:
-    index = np.arange(len(library))
-    env = ForceTrackingEnv("wipe", library, Variant.FCT, len(index),
-                           ControlEnvConfig(randomization=EVALUATION_RANDOMIZATION), seed=0, trajectories=index)
-    try:
-        outcomes = run_first_episodes(env, act)
-    finally:
-        env.close()
+    outcomes, summary = run_every_trajectory("wipe", library, act)
     longest, speeds = [], []
     for o in outcomes:
         force, xy = np.asarray(o.palm_force_n)[:, 1], np.asarray(o.ee_pos)[:, 1, :2]
         strokes = wipe_strokes(xy, force > CONTACT_THRESHOLD_N, np.array([1.0, 0.0]))
         longest.append(max([s.length_m for s in strokes], default=0.0))
         speeds.append(float(np.percentile(np.linalg.norm(np.diff(xy, axis=0), axis=1), 95)) / CONTROL_DT_S)
-    return {"success": float(np.mean([o.success for o in outcomes])),
-            "mae_n": float(np.mean([o.mae_n for o in outcomes if o.mae_n is not None])),
-            "falls": float(np.mean([o.fell for o in outcomes])),
-            "longest_stroke_cm": [round(x * 100, 1) for x in longest],
-            "palm_speed_p95_m_s": float(np.mean(speeds)),
-            "episode_s": float(library.n_knots.max() * library.knot_dt_s)}
+    return summary | {"longest_stroke_cm": [round(x * 100, 1) for x in longest],
+                      "palm_speed_p95_m_s": float(np.mean(speeds))}
 
 
 report = {"half_m": plans.WIPE_STROKE_HALF_M, "period_s": plans.WIPE_STROKE_PERIOD_S, "strokes": plans.WIPE_STROKES,
