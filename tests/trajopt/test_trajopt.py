@@ -58,7 +58,7 @@ def test_force_retargeting_is_exact_for_the_dynamics(wipe_results):
               for k in stroke]
     shifted = low.hand_force_n[stroke, 1] + 14.0 - low.hand_force_ref_n[stroke, 1]
     np.testing.assert_allclose(forces, shifted, atol=1e-6)
-    np.testing.assert_allclose(forces, 14.0, atol=0.05)
+    np.testing.assert_allclose(forces, 14.0, atol=0.02)
 
 
 def test_a_grip_too_weak_for_the_box_is_rejected_with_a_reason():
