@@ -33,8 +33,8 @@ BACK_FACING_RIGHT = face_rotation(FORWARD, (0.0, -1.0, 0.0))
 
 WIPE_STROKE_HALF_M = 0.06
 WIPE_STROKE_PERIOD_S = 2.0
-"""A 12 cm stroke at 2 s per back-and-forth. At 1.2 s (10 cm asked, 0.26 m/s peak) the TO's palm covered ~6 cm, so
-the 5 cm success test left a student tracking 85 % of the motion no margin (the bench wipe oracle passed the closed
+"""A 12 cm stroke at 2 s per back-and-forth. At 1.2 s (10 cm asked, 0.26 m/s peak) the TO's palm covered ~7 cm, so
+the 5 cm success test failed a student covering less than 70 % of it (the bench wipe oracle passed the closed
 loop's task gate in 12 of 30 episodes); at this speed the TO strokes ~10 cm and a DAgger student ~9.8 cm
 (``results/README.md``, "Wipe: a stroke that reaches its amplitude")."""
 WIPE_STROKES = 2

@@ -41,23 +41,34 @@ def main(store: str, library_prefix: str, controller_prefix: str) -> None:
     library = ReferenceLibrary(pq.read_table(library_path))
     closed_loop.INITIALIZATION_S = 0.0  # the whole episode in the trace; the commands are the reference throughout
     student = policy_actor(torch.jit.load(str(policy_path)))
+    planned = sorted({e.trajectory for episodes in scene_set("wipe", library).values() for e in episodes})
+    for i in planned:
+        t = np.arange(0.0, library.duration_s(np.array([i]))[0], CONTROL_DT_S)
+        ref = library.sample(np.full(t.size, i), t)
+        force = np.where(ref.hand_in_contact, 1.0 + ref.contact_force_n, 0.0)  # the reference's contact phases
+        print(f"reference trajectory {i:3d}: longest stroke {longest_stroke_m(ref.ee_pos, force) * 100:4.1f} cm, palm "
+              f"x {ref.ee_pos[:, RIGHT, 0][ref.hand_in_contact[:, RIGHT]].min():.3f}-"
+              f"{ref.ee_pos[:, RIGHT, 0][ref.hand_in_contact[:, RIGHT]].max():.3f} m in contact")
     for name, controller in (("student", student), ("teacher", teacher_actor)):
-        passed = {"whole": 0, "scored": 0}
+        passed, lengths = {"whole": 0, "scored": 0}, {"whole": [], "scored": []}
         for band, episodes in scene_set("wipe", library).items():
             runs = closed_loop.run_closed_loop("wipe", library, controller, None, episodes, seed=SIMULATOR_SEED)
             for episode, run in zip(episodes, runs, strict=True):
                 t = run.trace
                 whole = longest_stroke_m(t.ee_pos, t.measured_force_n)
                 scored = longest_stroke_m(t.ee_pos[SCORED_FROM:], t.measured_force_n[SCORED_FROM:])
-                passed["whole"] += whole >= MIN_STROKE_M
-                passed["scored"] += scored >= MIN_STROKE_M
+                for part, length in (("whole", whole), ("scored", scored)):
+                    passed[part] += length >= MIN_STROKE_M
+                    lengths[part].append(length * 100)
                 duration = library.duration_s(np.array([episode.trajectory]))[0]
                 print(f"{name} {band:6s} trajectory {episode.trajectory:3d} "
                       f"({library.target_force_n[episode.trajectory]:4.1f} N, {duration:.1f} s): "
                       f"longest stroke {whole * 100:4.1f} cm whole, {scored * 100:4.1f} cm after "
                       f"{SCORED_FROM_S:.1f} s", flush=True)
-        print(f"{name}: >= 5 cm stroke in {passed['whole']} of 30 over the whole episode, {passed['scored']} of 30 "
-              f"in the scored part")
+        for part, where in (("whole", "over the whole episode"), ("scored", "in the scored part")):
+            cm = np.array(lengths[part])
+            print(f"{name}: >= 5 cm stroke in {passed[part]} of {cm.size} {where}; longest stroke mean "
+                  f"{cm.mean():.1f} cm ({cm.min():.1f}-{cm.max():.1f})")
 
 
 if __name__ == "__main__":
