@@ -55,12 +55,15 @@ JOINT_MOTOR: dict[str, str] = {
     **{f"{s}_wrist_roll_joint": "5020" for s in HANDS},
     **{f"{s}_{j}_joint": "4010" for s in HANDS for j in ("wrist_pitch", "wrist_yaw")},
 }
-PD_NATURAL_FREQUENCY_HZ: dict[str, float] = {"legs": 35.0, "waist": 25.0, "arms": 20.0}
+PD_NATURAL_FREQUENCY_HZ: dict[str, float] = {"legs": 35.0, "waist": 25.0, "arms": 12.0}
 """Natural frequency per joint group. mjlab uses 10 Hz everywhere, with a balancing policy in the loop. Here the PD
 loop alone must hold the stance: a PD-only stand is an inverted pendulum whose ankle-knee-hip series stiffness must
 exceed m g h (about 220 N m/rad for G1); 10 Hz gives 57 N m/rad at the ankles, 35 Hz about 350 in series. The arms
-stay compliant (the policy regulates contact force through the PD set-points, the paper's inner PD loop) but stiff
-enough that gravity sags the hands by about 2 cm rather than 8 cm at 10 Hz."""
+are compliant because the controllers regulate contact force through the PD set-points (the paper's inner PD loop):
+a set-point error becomes a force error through the joint stiffness, so a student's imitation error of ~0.03 rad is
+~5 N at the palm with the shoulder at 57 N m/rad (20 Hz) and ~2 N at 21 N m/rad (12 Hz). The price is sag: gravity
+lowers an unloaded hand by ~2 cm at 20 Hz and ~6 cm at 12 Hz (∝ 1/f²), which the set-points absorb (and for FCT
+the TO's torque feedforward)."""
 PD_DAMPING_RATIO = 2.0
 
 

@@ -6,6 +6,7 @@ from opt2vla.robot import g1_constants as g1
 from opt2vla.sim.batched import NO_RESET_NOISE, BatchedSim, ResetNoise, Sensing
 from opt2vla.skills import get_skill
 from schemas.skills import BoxPickupParams
+from tests.holding import holding_set_points
 
 
 @pytest.fixture(scope="module")
@@ -122,9 +123,12 @@ def test_closed_loop_steps_every_shard(pickup):
 
 
 def test_palm_force_is_zero_without_contact(pickup):
+    """The hands held clear of the table (the pose held against gravity, ``tests/holding.py``) read exactly zero."""
     sim = BatchedSim(pickup, [pickup.default_params()], n_workers=1)
     try:
-        _run(sim, 50)
+        holding = holding_set_points(*sim.get_data(0))
+        for _ in range(50):
+            sim.step(holding)
         assert np.all(sim.sense().palm_force == 0.0)
         model, data = sim.get_data(0)
         assert isinstance(model, mujoco.MjModel) and data.time == pytest.approx(0.25)

@@ -8,6 +8,7 @@ from opt2vla.robot import g1_constants as g1
 from opt2vla.robot import model as robot
 from opt2vla.sim.batched import BatchedSim, ResetNoise
 from opt2vla.skills import get_skill
+from tests.holding import holding_set_points
 
 GRAVITY = 9.81
 
@@ -59,12 +60,15 @@ def _fixed_base_robot(side: str, palm_normal_world: np.ndarray, palm_point: np.n
     return spec
 
 
-def _settle(spec: mujoco.MjSpec, seconds: float, each_step=None) -> tuple[mujoco.MjModel, mujoco.MjData, float]:
-    """Run and return the palm force reading averaged over the last 0.5 s."""
+def _settle(spec: mujoco.MjSpec, seconds: float, each_step=None, palm_load_n: dict[str, float] | None = None
+            ) -> tuple[mujoco.MjModel, mujoco.MjData, float]:
+    """Run and return the palm force reading averaged over the last 0.5 s. The set-points hold the default pose
+    with ``palm_load_n`` pressing down on the palms (``tests/holding.py``): the compliant arm would otherwise tilt
+    the palm under a heavy load, and the box would rest partly on friction."""
     model = spec.compile()
     data = mujoco.MjData(model)
     data.qpos[:29] = robot.default_qpos()[7:]
-    data.ctrl[:] = robot.default_qpos()[7:]
+    data.ctrl[:] = holding_set_points(model, data, palm_load_n)
     sensors = {side: model.sensor(robot.palm_force_sensor_name(side)) for side in g1.HANDS}
     n_steps = int(seconds / model.opt.timestep)
     readings = []
@@ -87,7 +91,7 @@ def test_box_resting_on_an_upturned_palm_reads_its_weight(mass_kg):
     box.add_freejoint()
     box.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[half] * 3, mass=mass_kg,
                  contype=robot.SCENE_COLLISION_BITS, conaffinity=robot.SCENE_COLLISION_BITS)
-    _, _, readings = _settle(spec, seconds=2.0)
+    _, _, readings = _settle(spec, seconds=2.0, palm_load_n={"left": mass_kg * GRAVITY})
     left = np.mean([r["left"] for r in readings])
     assert left == pytest.approx(mass_kg * GRAVITY, rel=0.02)
     assert np.mean([r["right"] for r in readings]) == 0.0

@@ -8,6 +8,7 @@ from opt2vla.skills.appearance import material_name
 from opt2vla.skills.sampling import sample_params
 from schemas.errors import ConfigError, validated
 from schemas.skills import SKILLS, BoxPickupParams, ShelfPushParams, WipeParams
+from tests.holding import holding_set_points
 
 ROBOT_BODIES_PREFIXES = ("pelvis", "left_", "right_", "waist", "torso")
 
@@ -18,7 +19,7 @@ def _settled(skill: str, params=None, seconds: float = 1.0) -> tuple[mujoco.MjMo
     data = mujoco.MjData(model)
     q = robot.default_qpos()
     data.qpos[: q.size] = q
-    data.ctrl[:] = q[7:]
+    data.ctrl[:] = holding_set_points(model, data)
     for _ in range(int(seconds / model.opt.timestep)):
         mujoco.mj_step(model, data)
     return model, data
@@ -26,7 +27,8 @@ def _settled(skill: str, params=None, seconds: float = 1.0) -> tuple[mujoco.MjMo
 
 @pytest.mark.parametrize("skill", SKILLS)
 def test_robot_starts_clear_of_the_scene(skill):
-    """At the default pose the robot touches nothing but the floor (no palm force before the task begins)."""
+    """At the default pose, held against gravity (``tests/holding.py``), the robot touches nothing but the floor (no
+    palm force before the task begins)."""
     model, data = _settled(skill)
     for c in data.contact[: data.ncon]:
         names = {model.body(model.geom_bodyid[g]).name for g in (c.geom1, c.geom2)}
