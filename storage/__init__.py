@@ -13,6 +13,7 @@ from storage.artifacts import (
     fetch_artifact,
     find_artifact,
     list_artifacts,
+    put_artifact,
     verify_artifact,
     write_artifact,
 )
@@ -57,6 +58,7 @@ __all__ = [
     "fetch_artifact",
     "find_artifact",
     "list_artifacts",
+    "put_artifact",
     "open_store",
     "validate_key",
     "validate_prefix",

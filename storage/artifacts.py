@@ -321,6 +321,49 @@ def fetch_artifact(store: ObjectStore, stage: str, digest: str, dest_dir: str | 
     return dest
 
 
+def put_artifact(store: ObjectStore, folder: str | os.PathLike[str]) -> tuple[dict[str, Any], bool]:
+    """Store a fetched artifact (a folder as `fetch_artifact` writes it: the files and `manifest.json`) under its
+    own digest, so that a committed controller seeds a fresh store and its stage finds it instead of recomputing it.
+
+    The manifest must be addressed by its own inputs (its digest recomputed from stage, code version, config and
+    upstream) and every file must match its size and sha256, all checked before anything is written; the folder may
+    hold nothing else. An artifact already complete in the store is left as it is. Returns the stored manifest and
+    whether this call stored it (``created_at`` is the time of the put)."""
+    folder = Path(folder)
+    try:
+        manifest = json.loads((folder / MANIFEST).read_text(encoding="ascii"))
+    except (OSError, ValueError) as exc:
+        raise ArtifactCorruptError(f"{folder} holds no readable {MANIFEST}: {exc}") from None
+    stage, digest = (manifest.get("stage"), manifest.get("digest")) if isinstance(manifest, dict) else (None, None)
+    if not isinstance(stage, str) or not isinstance(digest, str):
+        raise ArtifactCorruptError(f"{folder / MANIFEST} names no stage and digest")
+    missing = [key for key in ("code_version", "config", "upstream", "summary") if key not in manifest]
+    problem = (f"has no {', '.join(missing)}" if missing
+               else _manifest_problem(manifest, _check_stage(stage), _check_digest(digest)))
+    if problem:
+        raise ArtifactCorruptError(f"{folder / MANIFEST} {problem}")
+    existing = find_artifact(store, stage, digest)
+    if existing is not None:
+        return existing, False
+    paths = {name: inside(folder, name) for name in manifest["files"]}
+    for name, entry in sorted(manifest["files"].items()):
+        got = file_entry(read_chunks(paths[name])) if paths[name].is_file() else None
+        if got != {"size": entry["size"], "sha256": entry["sha256"]}:
+            raise ArtifactCorruptError(f"file '{name}' in {folder} does not match its manifest "
+                                       f"({entry['size']} bytes sha256 {entry['sha256']}): {got or 'missing'}")
+    extra = sorted(str(p.relative_to(folder)) for p in folder.rglob("*")
+                   if p.is_file() and p.name != MANIFEST and p not in paths.values())
+    if extra:
+        raise ArtifactCorruptError(f"{folder} holds files its manifest does not list: {', '.join(extra)}")
+    with write_artifact(store, stage=stage, code_version=manifest["code_version"], config=manifest["config"],
+                        seed=manifest.get("seed"), upstream=manifest["upstream"], digest=digest) as writer:
+        for name, path in paths.items():
+            writer.add_file(name, path)
+        writer.summary.update(manifest["summary"])
+    assert writer.manifest is not None
+    return writer.manifest, True
+
+
 def _check_stage(stage: str) -> str:
     if not isinstance(stage, str) or "/" in stage:
         raise InvalidKeyError(f"stage name {stage!r} must be one path component (no '/')")

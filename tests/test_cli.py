@@ -20,7 +20,7 @@ HELP_COMMANDS = [[], ["scene"], ["scene", "render"], ["robot", "check"], ["bench
                  ["stage", "rollouts"], ["stage", "release"], ["eval", "forces"], ["dataset", "list"],
                  ["dataset", "info"], ["dataset", "pull"], ["dataset", "verify"], ["dataset", "diff"],
                  ["artifacts", "fetch"], ["stage", "vla"], ["score"], ["bench", "vla"], ["eval", "vla-offline"],
-                 ["eval", "vla"]]
+                 ["eval", "vla"], ["artifacts", "put"]]
 
 
 @pytest.mark.parametrize("command", HELP_COMMANDS)

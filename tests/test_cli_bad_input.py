@@ -148,3 +148,14 @@ def test_debug_and_its_environment_variable_show_the_traceback(tmp_path):
         done = subprocess.run([*CLI, *switch, "dataset", "verify", str(pulled)], capture_output=True, text=True,
                               env={**os.environ, **env}, timeout=60)
         assert done.returncode != 0 and "Traceback" in done.stderr and "has no 'files' table" in done.stderr
+
+
+def test_a_tampered_artifact_folder_is_refused_and_nothing_is_stored(tmp_path):
+    folder = tmp_path / "committed"
+    folder.mkdir()
+    (folder / "policy.pt").write_bytes(b"abc")
+    (folder / "manifest.json").write_text(json.dumps({
+        "stage": "fct_training", "digest": "0" * 64, "code_version": "v1", "config": {}, "upstream": {}, "seed": 0,
+        "summary": {}, "files": {"policy.pt": {"size": 3, "sha256": "0" * 64}}}))
+    refused("artifacts", "put", str(folder), "--store", str(tmp_path / "store"), cwd=tmp_path,
+            expected="file 'policy.pt' in")

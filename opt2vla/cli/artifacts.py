@@ -1,4 +1,4 @@
-"""`artifacts ...`: list, show, fetch and verify stored artifacts."""
+"""`artifacts ...`: list, show, fetch, verify and put stored artifacts."""
 
 from __future__ import annotations
 
@@ -100,3 +100,20 @@ def artifacts_verify(
     if problems:
         raise typer.Exit(1)
     console.print(f"ok: {stage}/{manifest['digest'][:12]}, {len(manifest['files'])} files verified")
+
+
+@artifacts_app.command("put")
+def artifacts_put(
+    folders: Annotated[list[Path], typer.Argument(help="artifact folders, as `artifacts fetch` writes them")],
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+) -> None:
+    """Store fetched artifacts under their own digests (every file and the digest checked first), e.g. committed
+    controllers into a fresh store: the stage that made one then finds it instead of training again."""
+    from storage import put_artifact
+
+    opened = open_checked_store(store, s3_endpoint_url)
+    for folder in folders:
+        manifest, stored = put_artifact(opened, folder)
+        what = "stored" if stored else "already in the store"
+        console.print(f"{manifest['stage']}/{manifest['digest'][:12]}: {what} ({len(manifest['files'])} files)")

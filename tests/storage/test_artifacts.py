@@ -16,6 +16,7 @@ from storage.artifacts import (
     fetch_artifact,
     find_artifact,
     list_artifacts,
+    put_artifact,
     verify_artifact,
     write_artifact,
 )
@@ -326,3 +327,51 @@ def test_lookups_validate_stage_and_digest(store: ObjectStore) -> None:
     for stage, digest in [("../x", "a" * 64), (STAGE, "short"), (STAGE, "A" * 64), (STAGE, "../" + "a" * 61)]:
         with pytest.raises(InvalidKeyError):
             find_artifact(store, stage, digest)
+
+
+# --- a fetched artifact put into another store (committed controllers seeding a fresh one) -------------------------
+
+
+def test_a_fetched_artifact_put_into_another_store_is_found_under_its_digest(store: ObjectStore,
+                                                                             tmp_path: Path) -> None:
+    source = LocalStore(tmp_path / "source")
+    digest = _write(source, **{"policy.pt": b"weights", "curves__train.json": b"{}"})
+    folder = fetch_artifact(source, STAGE, digest, tmp_path / "committed")
+    manifest, stored = put_artifact(store, folder)
+    assert stored and manifest["digest"] == digest
+    found, original = find_artifact(store, STAGE, digest), find_artifact(source, STAGE, digest)
+    assert found is not None and original is not None
+    assert {k: v for k, v in found.items() if k != "created_at"} == {k: v for k, v in original.items()
+                                                                     if k != "created_at"}
+    assert verify_artifact(store, STAGE, digest) == []
+    assert store.get_bytes(f"{artifact_prefix(STAGE, digest)}/curves/train.json") == b"{}"
+    assert put_artifact(store, folder) == (found, False)  # a second put leaves the stored one as it is
+
+
+@pytest.mark.parametrize(("tamper", "error", "message"), [
+    ("changed file", ArtifactCorruptError, "does not match its manifest"),
+    ("missing file", ArtifactCorruptError, "missing"),
+    ("extra file", ArtifactCorruptError, "does not list: notes.txt"),
+    ("changed config", ArtifactError, "does not match its inputs"),
+    ("no manifest", ArtifactCorruptError, "no readable manifest.json"),
+])
+def test_a_folder_unlike_its_manifest_is_refused_before_anything_is_stored(
+        store: ObjectStore, tmp_path: Path, tamper: str, error: type, message: str) -> None:
+    source = LocalStore(tmp_path / "source")
+    digest = _write(source, **{"policy.pt": b"weights"})
+    folder = fetch_artifact(source, STAGE, digest, tmp_path / "committed")
+    manifest = json.loads((folder / MANIFEST).read_text())
+    if tamper == "changed file":
+        (folder / "policy.pt").write_bytes(b"weightz")
+    elif tamper == "missing file":
+        (folder / "policy.pt").unlink()
+    elif tamper == "extra file":
+        (folder / "notes.txt").write_text("not an artifact file")
+    elif tamper == "changed config":
+        changed = {**manifest, "config": {**manifest["config"], "skill": "shelf_push"}}
+        (folder / MANIFEST).write_text(json.dumps(changed))
+    else:
+        (folder / MANIFEST).unlink()
+    with pytest.raises(error, match=message):
+        put_artifact(store, folder)
+    assert _visible_files(store) == []
