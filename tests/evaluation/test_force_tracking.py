@@ -4,15 +4,24 @@ import torch
 
 from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION, evaluate_force_tracking, summarize
 from schemas.control import Variant
+from tests.holding import holding_set_points
 
 
 def test_force_tracking_scores_episodes_in_the_sustained_contact_window(library):
-    """With a zero policy the robot follows its PD set-points at the default pose: from the reference's first pose
-    (no reset noise, so no draw can swing an arm into the box) it never reaches the box, so the measured force is
-    zero and the MAE equals the target force (8 and 14 N are not evaluation targets; the test passes them)."""
+    """A policy that holds the reference's first pose against gravity (``tests/holding.py``; no reset noise, so no
+    draw can swing an arm into the box) never reaches the box, so the measured force is zero and the MAE equals the
+    target force (8 and 14 N are not evaluation targets; the test passes them)."""
     still = EVALUATION_RANDOMIZATION.model_copy(update={
         "reset_joint_pos_std_rad": 0.0, "reset_joint_vel_std_rad_s": 0.0, "reset_root_vel_std_m_s": 0.0})
-    result = evaluate_force_tracking("box_pickup", Variant.FC, library, lambda env, obs: torch.zeros(len(obs), 29),
+    held: list[torch.Tensor] = []
+
+    def hold_the_first_pose(env, obs):
+        if not held:  # the first call sees the reset state: the reference's first pose
+            offset = (holding_set_points(*env.sim.get_data(0)) - env.sim.default_joint_pos) / env.cfg.action_scale
+            held.append(torch.from_numpy(offset).float())
+        return held[0].expand(len(obs), -1)
+
+    result = evaluate_force_tracking("box_pickup", Variant.FC, library, hold_the_first_pose,
                                      targets=(8.0, 14.0), randomization=still)
     episodes = sorted(result["records"], key=lambda e: e["target_force_n"])
     assert [e["target_force_n"] for e in episodes] == [8.0, 14.0] and result["scored_episodes"] == 2
