@@ -17,7 +17,7 @@ from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, cast
 
 from storage.atomic import atomic_path, read_chunks, write_chunks
 from storage.commit import MANIFEST, PendingArtifact, file_entry
@@ -351,8 +351,8 @@ def put_artifact(store: ObjectStore, folder: str | os.PathLike[str]) -> tuple[di
         if got != {"size": entry["size"], "sha256": entry["sha256"]}:
             raise ArtifactCorruptError(f"file '{name}' in {folder} does not match its manifest "
                                        f"({entry['size']} bytes sha256 {entry['sha256']}): {got or 'missing'}")
-    extra = sorted(str(p.relative_to(folder)) for p in folder.rglob("*")
-                   if p.is_file() and p.name != MANIFEST and p not in paths.values())
+    names = {path.relative_to(folder).as_posix() for path in folder.rglob("*") if path.is_file()}
+    extra = sorted(names - set(manifest["files"]) - {MANIFEST})
     if extra:
         raise ArtifactCorruptError(f"{folder} holds files its manifest does not list: {', '.join(extra)}")
     with write_artifact(store, stage=stage, code_version=manifest["code_version"], config=manifest["config"],
@@ -360,8 +360,7 @@ def put_artifact(store: ObjectStore, folder: str | os.PathLike[str]) -> tuple[di
         for name, path in paths.items():
             writer.add_file(name, path)
         writer.summary.update(manifest["summary"])
-    assert writer.manifest is not None
-    return writer.manifest, True
+    return cast(dict[str, Any], writer.manifest), True  # set when the block commits
 
 
 def _check_stage(stage: str) -> str:
