@@ -1,7 +1,7 @@
 """Test helper: PD set-points that hold a pose against gravity. The arms' PD is compliant (12 Hz,
-``opt2vla/robot/g1_constants.py``): at the bare pose set-point gravity sags an unloaded hand by ~6 cm, onto the
-tables of the scenes. Tests about the scene's layout or the force sensing hold the pose with the arms' gravity
-torque (and, optionally, a load at a palm) added to the set-points, as a gravity feedforward would."""
+``opt2vla/robot/g1_constants.py``): at the bare pose set-point gravity sags an unloaded hand (an estimated ~6 cm),
+onto the tables of the scenes. Tests about the scene's layout or the force sensing hold the pose with the arms'
+gravity torque (and, optionally, a load at a palm) added to the set-points, as a gravity feedforward would."""
 
 import mujoco
 import numpy as np
