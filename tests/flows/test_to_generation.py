@@ -82,10 +82,11 @@ def test_a_killed_stage_leaves_no_partial_artifact_and_the_rerun_completes(prefe
     env = {**os.environ, "PREFECT_API_URL": prefect_api}
     victim = subprocess.Popen(cli, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                               start_new_session=True)
+    # Kill the moment the first library is in place: the three are published one after another within about a
+    # second once the solves are done, so a fixed delay after the first write let an idle machine finish all three.
     deadline = time.monotonic() + 120
-    while not (store / "artifacts").exists() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    time.sleep(1.0)
+    while not any((store / "artifacts" / "to_generation").glob("*/manifest.json")) and time.monotonic() < deadline:
+        time.sleep(0.01)
     os.killpg(victim.pid, signal.SIGKILL)
     assert victim.wait() == -signal.SIGKILL  # killed, not finished before the kill
     opened = open_store(str(store))
