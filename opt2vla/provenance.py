@@ -28,8 +28,9 @@ def code_version(*modules: str) -> str:
 
 _SCENES = ("opt2vla.robot", "opt2vla.skills", "opt2vla.geometry", "schemas.skills")
 TO_GENERATION_PACKAGES = ("opt2vla.trajopt", *_SCENES, "schemas.trajopt", "schemas.to_generation", "schemas.tables")
-FCT_TRAINING_PACKAGES = ("opt2vla.control", "opt2vla.sim.batched", "opt2vla.evaluation.force_tracking", *_SCENES,
-                         "schemas.control")  # the force-tracking evaluation picks the kept DAgger round
+# the force-tracking evaluation and the protocol's mean-force tolerance pick the kept DAgger round
+FCT_TRAINING_PACKAGES = ("opt2vla.control", "opt2vla.sim.batched", "opt2vla.evaluation.force_tracking",
+                         "opt2vla.evaluation.protocol", *_SCENES, "schemas.control")
 ROLLOUT_PACKAGES = ("opt2vla.rollouts", "opt2vla.dataset", "opt2vla.control", "opt2vla.sim",
                     "opt2vla.evaluation.force_tracking", *_SCENES, "schemas.dataset", "schemas.control")
 RELEASE_PACKAGES = ("opt2vla.dataset", "schemas.dataset")

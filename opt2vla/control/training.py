@@ -20,6 +20,7 @@ from opt2vla.control.env import ForceTrackingEnv  # noqa: E402
 from opt2vla.control.observations import OBS_GROUPS  # noqa: E402
 from opt2vla.control.references import ReferenceLibrary  # noqa: E402
 from opt2vla.evaluation.force_tracking import evaluate_force_tracking  # noqa: E402
+from opt2vla.evaluation.protocol import MEAN_FORCE_TOLERANCE_N  # noqa: E402
 from schemas.control import ControlEnvConfig, PPOSettings, Variant  # noqa: E402
 
 
@@ -44,7 +45,8 @@ def runner_config(settings: PPOSettings) -> dict:
 
 
 PPO_CURVES = ("reward_per_step", "contact_force_error_n", "fall_rate")
-IMITATION_CURVES = ("imitation_action_mse", "imitation_success_rate", "imitation_force_error_n")
+IMITATION_CURVES = ("imitation_action_mse", "imitation_success_rate", "imitation_success_at_force_rate",
+                    "imitation_force_error_n")
 TEACHER_SHARE = 0.5
 """DAgger round r drives this share ** r of the environments by the teacher (all in the first round)."""
 SELECTION_SEED_OFFSET = 7919
@@ -72,9 +74,8 @@ def imitate_teacher(runner: OnPolicyRunner, env: ForceTrackingEnv, settings: PPO
     supervision). The student's inputs stay the deployable actor observations (no TO joints, no contact force).
 
     After each round the actor is scored by the evaluation protocol (one episode per reference trajectory, reset
-    noise only, another seed than the evaluation's) and the round with the highest
-    task success, then the lowest force error, is kept: the closed loop is very sensitive to small action errors,
-    and more rounds do not reliably improve it.
+    noise only, another seed than the evaluation's) and the round ranked first by :func:`selection_rank` is kept:
+    the closed loop is very sensitive to small action errors, and more rounds do not reliably improve it.
 
     Written by hand because rsl-rl's distillation trains a student from a teacher *network* on the student's own
     rollouts; here the teacher is a controller with its own state (the integrators), called once per step.
@@ -98,13 +99,15 @@ def imitate_teacher(runner: OnPolicyRunner, env: ForceTrackingEnv, settings: PPO
         curves["imitation_action_mse"].append(_regress(actor, optimizer, data, target, settings, generator))
         score = selection_score(actor, env, seed + SELECTION_SEED_OFFSET)
         curves["imitation_success_rate"].append(score["success_rate"])
+        curves["imitation_success_at_force_rate"].append(success_at_force_rate(score["records"]))
         curves["imitation_force_error_n"].append(score["mae_n"] if score["mae_n"] is not None else math.inf)
-        rank = (-score["success_rate"], curves["imitation_force_error_n"][-1])
+        rank = selection_rank(curves["imitation_success_at_force_rate"][-1], curves["imitation_force_error_n"][-1])
         kept = best is None or rank <= best
         if kept:
             best, best_state = rank, copy.deepcopy(actor.state_dict())
         print(f"DAgger round {round_ + 1}/{settings.imitation_rounds}: {len(target)} samples, action MSE "
-              f"{curves['imitation_action_mse'][-1]:.5f}, success {score['success_rate']:.0%}, force error "
+              f"{curves['imitation_action_mse'][-1]:.5f}, success {score['success_rate']:.0%} "
+              f"({curves['imitation_success_at_force_rate'][-1]:.0%} at the force), force error "
               f"{curves['imitation_force_error_n'][-1]:.2f} N{' (best so far)' if kept else ''}",
               flush=True)  # the flows log prints: this is the stage's progress
     actor.load_state_dict(best_state)
@@ -148,6 +151,21 @@ def selection_score(actor: torch.nn.Module, env: ForceTrackingEnv, seed: int) ->
 
     actor.eval()
     return evaluate_force_tracking(env.skill, env.variant, env.library, act, seed=seed, targets=None)
+
+
+def success_at_force_rate(records: list[dict]) -> float:
+    """The share of scored episodes that pass the skill's test with their sustained-contact mean force within the
+    closed-loop protocol's mean-force tolerance of the target: what the VLA hierarchy's joint success asks of the
+    controller (an episode that never reached its sustained window fails)."""
+    passed = [r["success"] and r["measured_mean_n"] is not None
+              and abs(r["measured_mean_n"] - r["target_force_n"]) <= MEAN_FORCE_TOLERANCE_N for r in records]
+    return float(np.mean(passed)) if passed else 0.0
+
+
+def selection_rank(success_at_force: float, force_error_n: float) -> tuple[float, float]:
+    """Lower is better: the most episodes successful at the force, then the lowest force error. Task success alone
+    kept a bench shelf round at 96 % success and 14.3 N force error over one at 83 % and 4.9 N."""
+    return -success_at_force, force_error_n
 
 
 def _regress(actor: torch.nn.Module, optimizer: torch.optim.Optimizer, data: TensorDict, target: torch.Tensor,

@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from opt2vla.control.benchmark import bench_ppo
-from opt2vla.control.training import train_controller
+from opt2vla.control.training import selection_rank, success_at_force_rate, train_controller
 from schemas.control import PPOSettings, Variant
 
 
@@ -48,6 +48,22 @@ def test_the_dagger_warm_start_brings_the_actor_to_the_teacher(library, tmp_path
     before = _teacher_gap(torch.jit.load(str(untrained.policy_jit)), library, Variant.FCT)
     after = _teacher_gap(torch.jit.load(str(warm.policy_jit)), library, Variant.FCT)
     assert after < 0.7 * before  # 2 episodes of data: the student is far from the teacher, but closer
+
+
+def _record(success: bool, target: float, measured: float | None) -> dict:
+    return {"success": success, "target_force_n": target, "measured_mean_n": measured}
+
+
+def test_a_round_is_kept_for_success_at_the_commanded_force_not_task_success_alone():
+    """The bench shelf case: task success everywhere but pressing far too hard loses to fewer successes that hold
+    the force within the protocol's 5 N."""
+    hard = [_record(True, 10.0, 24.0)] * 9 + [_record(False, 10.0, 11.0)]
+    at_force = [_record(True, 10.0, 12.0)] * 7 + [_record(False, 10.0, 10.0)] * 3
+    assert success_at_force_rate(hard) == 0.0 and success_at_force_rate(at_force) == pytest.approx(0.7)
+    assert selection_rank(success_at_force_rate(at_force), 4.9) < selection_rank(success_at_force_rate(hard), 14.3)
+    # the tolerance's edge passes, an episode without a sustained window fails, ties go to the lower force error
+    assert success_at_force_rate([_record(True, 10.0, 15.0), _record(True, 10.0, None)]) == 0.5
+    assert selection_rank(0.5, 1.0) < selection_rank(0.5, 2.0)
 
 
 def test_ppo_benchmark_splits_an_iteration_into_collection_and_update(library):
