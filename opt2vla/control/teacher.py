@@ -42,8 +42,7 @@ class TeacherGains:
 
     position: float = 1.0  # fraction of the palm position error corrected through the set-points
     position_integral_per_s: float = 4.0  # where the force loop does not act (free space, a push)
-    position_integral_limit_m: float = 0.03  # the most the integral term shifts a palm target in free space
-    push_integral_limit_m: float = 0.10  # the same along a push (see :meth:`PrivilegedTeacher._integral`)
+    position_integral_limit_m: float = 0.03  # the most the integral term shifts a palm target
     max_position_error_m: float = 0.15  # larger palm errors are corrected at this length per step
     orientation: float = 0.5
     damping: float = 0.05  # damped least squares: lambda (m, rad)
@@ -67,7 +66,6 @@ class PrivilegedTeacher:
         self._dofs = [6 + ARM_JOINTS[side] for side in g1.HANDS]
         self._force_integral = np.zeros((num_envs, 2))
         self._position_integral = np.zeros((num_envs, 2, 3))
-        self._integral_limit = np.full((num_envs, 2), gains.position_integral_limit_m / gains.position_integral_per_s)
         # what the last action's integral terms act through, for :meth:`follow`
         self._target = np.zeros((num_envs, len(g1.JOINT_NAMES)))
         self._regulated = np.zeros((num_envs, 2), dtype=bool)
@@ -85,11 +83,7 @@ class PrivilegedTeacher:
         ``palm_force`` (N, 2) measured, ``ref`` the reference sample at the end of the period, ``object_qpos``
         (N, k) the scene's free bodies."""
         target = ref.joint_pos + (ref.joint_torque / self.kp if self.torque_feedforward else 0.0) + self._carry
-        engaged = force_regulated(self.skill, ref.hand_in_contact, object_qpos)
-        regulated = engaged & self.force_loop
-        pushing = np.asarray(ref.hand_in_contact, dtype=bool) & ~engaged
-        integral_limit_m = np.where(pushing, self.gains.push_integral_limit_m, self.gains.position_integral_limit_m)
-        self._integral_limit[:] = integral_limit_m / self.gains.position_integral_per_s
+        regulated = force_regulated(self.skill, ref.hand_in_contact, object_qpos) & self.force_loop
         g, dt = self.gains, CONTROL_DT_S
         for e in range(self.num_envs):
             ref_rot = self._site_frames(np.concatenate([ref.base_pos[e], ref.base_quat[e], ref.joint_pos[e]]))[1]
@@ -143,6 +137,7 @@ class PrivilegedTeacher:
         state: a function of what the student sees. The legs are not carried: their TO posture is the stance."""
         g = self.gains
         force_limit = g.force_integral_limit_n / g.force_integral_per_s
+        position_limit = g.position_integral_limit_m / g.position_integral_per_s
         fade = np.exp(-CONTROL_DT_S / g.carry_time_constant_s) if g.carry_time_constant_s > 0 else 0.0
         for e in ids:
             for h, side in enumerate(g1.HANDS):
@@ -156,8 +151,7 @@ class PrivilegedTeacher:
                 else:
                     shift = np.linalg.lstsq(self._integral_map[e, h], delta, rcond=None)[0]
                     before = self._position_integral[e, h].copy()
-                    limit = self._integral_limit[e, h]
-                    self._position_integral[e, h] = np.clip(before + shift, -limit, limit)
+                    self._position_integral[e, h] = np.clip(before + shift, -position_limit, position_limit)
                     absorbed = self._integral_map[e, h] @ (self._position_integral[e, h] - before)
                 self._carry[e, joints] = fade * (self._carry[e, joints] + delta - absorbed)
 
@@ -165,15 +159,11 @@ class PrivilegedTeacher:
         """Integral term of the palm position error where the force loop does not act: in free space (the hand
         must clear the shelf box before it lowers) and along a push that moves an object against friction. Reset
         where the force loop acts: in a grip, an integral of the palms' lag during the lift tilts the box out of a
-        light grip. Along a push (the reference holds the hand in contact, the force loop is not engaged yet) it may
-        shift the target further: the compliant arm needs a longer shift for the same force, and a box that lags
-        the plan meets a reference force already lowered to the wall's target, below its sliding friction at a
-        gentle push (0.8 x 0.5 kg x g = 3.9 N), so with the free-space limit it stopped 2-12 mm short of the wall
-        in 3 of 10 gentle closed-loop scenes of the local library."""
+        light grip."""
         if regulated:
             self._position_integral[e, h] = 0.0
         else:
-            limit = self._integral_limit[e, h]
+            limit = self.gains.position_integral_limit_m / self.gains.position_integral_per_s
             self._position_integral[e, h] = np.clip(self._position_integral[e, h] + error * CONTROL_DT_S, -limit,
                                                     limit)
         return self.gains.position_integral_per_s * self._position_integral[e, h]

@@ -23,6 +23,8 @@ from schemas.skills import SHELF_APPEARANCES, ShelfPushParams
 from schemas.to_generation import ShelfPushGrid
 
 SHELF_X_M = 0.45
+WALL_CONTACT_GAP_M = 0.002
+"""The box touches the wall within this gap (the force loop engages)."""
 SHELF_HALF_DEPTH_M = 0.20
 BOARD_TOP_Z_M = 0.68
 INNER_HALF_WIDTH_M = 0.30
@@ -33,10 +35,6 @@ BOX_NOMINAL_XY_M = np.array([0.36, -0.04])
 BOX_FRICTION = 0.8
 """The box on the board and on the back of the hand (the box has contact priority: its friction governs both)."""
 GAP_BAND_M = (-0.005, 0.00001)
-WALL_CONTACT_GAP_M = GAP_BAND_M[1]
-"""The box touches the wall within this gap: the teacher's force loop engages (before, the hand pushes the box by
-position). At 2 mm it engaged before contact, and a gentle target below the box's sliding friction left the box
-0.5 mm short of the band."""
 SHELF_GEOMS = ("shelf_board", "shelf_right_wall", "shelf_left_wall", "shelf_back_wall", "shelf_top", "shelf_base")
 
 

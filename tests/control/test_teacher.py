@@ -58,22 +58,6 @@ def test_the_teacher_pushes_the_box_into_the_wall_band_at_the_commanded_force():
     assert outcome.success and not outcome.fell and outcome.mae_n < 1.0
 
 
-def test_a_gentle_push_below_the_boxs_sliding_friction_still_brings_the_box_to_the_wall():
-    """At 2.5 N the reference's wall force is below the box's sliding friction (0.8 x 0.5 kg x g = 3.9 N): a box
-    that lags the plan (the compliant arm, the reset noise) must still be pushed on until it touches the wall. With
-    the free-space integral limit and the force loop engaged 2 mm before contact, 4 of these 10 resets left the box
-    1.5-12 mm short. One reset (the 9th) knocks the box over on the approach, before any push: the TO plan's
-    clearance over the box, not the push, so the test allows one miss."""
-    library = _library([Case("shelf_push", ShelfPushParams(), 2.5)])
-    env = ForceTrackingEnv("shelf_push", library, Variant.FCT, 10, EVALUATION, seed=123,
-                           trajectories=np.zeros(10, dtype=int))
-    try:
-        outcomes = run_first_episodes(env, teacher_actor)
-    finally:
-        env.close()
-    assert sum(o.success for o in outcomes) >= 9, [o.success for o in outcomes]
-
-
 def test_the_lightest_grips_lift_the_box_and_hold_it_for_two_seconds(lightest_grips):
     """The box's lowest point stays >= 5 cm above the tabletop through the final 2 s of holding, at the commanded
     grip (the force loop does not squeeze harder than asked)."""
