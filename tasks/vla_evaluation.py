@@ -97,8 +97,10 @@ def _score_batch(skill: str, library, controller, planner, episodes: list, mcap:
 
 
 def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, variants: list[str] | None,
-                 out_dir: Path, command: str, scenes: int = SCENES_PER_SKILL, mcap: bool = True) -> dict:
-    """Every row (``oracle``, ``oracle_teacher``, the variants) on every skill's scene set and prompt; writes
+                 out_dir: Path, command: str, scenes: int = SCENES_PER_SKILL, mcap: bool = True,
+                 oracles_only: bool = False) -> dict:
+    """Every row (``oracle``, ``oracle_teacher``, the variants; with ``oracles_only`` the two oracles alone, which
+    need no release and no trained planner) on every skill's scene set and prompt; writes
     ``closed_loop.json`` (Tables II/III), ``closed_loop_tracking.json`` (Table IV), ``closed_loop.md``,
     ``closed_loop_episodes.json``, ``closed_loop_failures.json`` / ``.png``, ``closed_loop_heatmaps.png`` and
     ``provenance.json`` into ``out_dir``, and (``mcap``) every episode's log into ``out_dir/mcap``; the scored
@@ -106,13 +108,13 @@ def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, var
     resumes where it stopped."""
     preset = get_preset(preset_name)
     store = open_store(store_url)
-    release = resolve_release(store, release_spec or preset.release.name)
-    variants = list(variants or preset.vla.variants)
+    release = None if oracles_only else resolve_release(store, release_spec or preset.release.name)
+    variants = [] if oracles_only else list(variants or preset.vla.variants)
     scores: Scores = {}
     mcap_dir = out_dir / MCAP_DIR if mcap else None
     if mcap_dir is not None:
         mcap_dir.mkdir(parents=True, exist_ok=True)
-    digests: dict = {"release": release["digest"], "controllers": {}, "libraries": {}}
+    digests: dict = {"release": release and release["digest"], "controllers": {}, "libraries": {}}
     with tempfile.TemporaryDirectory(prefix="eval_vla_") as tmp:
         planners, digests["vla_training"] = _planners(preset_name, store_url, release, variants, Path(tmp))
         for skill in SKILLS:
@@ -154,7 +156,8 @@ def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, var
         plot_tracking_diagnostics(files, diagnosed, INITIALIZATION_S, out_dir / f"closed_loop_{diagnosed}_tracking.png")
         plot_palm_errors(files, diagnosed, INITIALIZATION_S, out_dir / f"closed_loop_{diagnosed}_palm_error.png")
     (out_dir / "provenance.json").write_text(json.dumps(
-        {"command": command, "preset": preset_name, "release": f"{release['name']}@{release['version']}",
+        {"command": command, "preset": preset_name,
+         "release": release and f"{release['name']}@{release['version']}",
          "simulator_seed": SIMULATOR_SEED, "inference_seed": INFERENCE_SEED, "scenes_per_skill": scenes,
          "digests": digests}, indent=1))
     return table

@@ -28,6 +28,7 @@ from opt2vla.cli.common import (
     console,
     eval_app,
 )
+from schemas.errors import ConfigError
 from storage.paths import check_writable
 
 
@@ -89,6 +90,9 @@ def eval_vla(
     variant: VlaVariantsOption = None,
     scenes: Annotated[int, typer.Option(min=1, help="scenes per skill (the paper's 10)")] = 10,
     mcap: Annotated[bool, typer.Option(help="keep every episode's 200 Hz log as OUT/mcap/*.mcap (Foxglove)")] = True,
+    oracles_only: Annotated[bool, typer.Option(help=(
+        "only the rows without a planner (`oracle`, `oracle_teacher`): the hierarchy's upper bound, measured "
+        "before a release or a VLA exists"))] = False,
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
     out: Annotated[Path, typer.Option(help="output folder")] = Path("results/vla"),
@@ -100,10 +104,12 @@ def eval_vla(
     the variants. Writes Tables II-IV (JSON, Markdown), per-episode scores, failure breakdown, heatmaps."""
     from tasks.vla_evaluation import evaluate_vla
 
+    if oracles_only and (variant or release):
+        raise ConfigError("--oracles-only evaluates no planner: leave out --variant and --release")
     out_dir, url = checked_vla_inputs(variant, out, store, s3_endpoint_url)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     evaluate_vla(preset, url, release, variant, out_dir, "opt2vla " + " ".join(sys.argv[1:]), scenes=scenes,
-                 mcap=mcap)
+                 mcap=mcap, oracles_only=oracles_only)
     print((out_dir / "closed_loop.md").read_text())
     console.print(f"written to {out_dir}/: closed_loop.json, closed_loop_tracking.json, closed_loop.md, "
                   "closed_loop_episodes.json, closed_loop_failures.json/.png, closed_loop_heatmaps.png, "

@@ -82,6 +82,17 @@ def test_eval_vla_without_trained_variants_is_one_line(tmp_path) -> None:
     assert not (tmp_path / "out" / "closed_loop.json").exists()
 
 
+@pytest.mark.parametrize(("extra", "message"), [
+    ([], "no wipe FCT controller for preset 'local'"),  # no release asked for: the controllers are what is missing
+    (["--variant", "C7"], "--oracles-only evaluates no planner: leave out --variant and --release")])
+def test_eval_vla_oracles_only_needs_no_release(tmp_path, extra: list[str], message: str) -> None:
+    done = subprocess.run([sys.executable, "-m", "opt2vla.cli", "eval", "vla", "--oracles-only", *extra, "--store",
+                           str(tmp_path / "s"), "--out", str(tmp_path / "out")], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 2 and message in done.stderr and len(done.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out" / "closed_loop.json").exists()
+
+
 def test_a_scored_batch_is_kept_and_a_rerun_resumes_from_it(tmp_path) -> None:
     from tasks.vla_evaluation import _cached_batch
 
