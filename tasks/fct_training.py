@@ -10,7 +10,7 @@ import onnx
 from prefect import task
 from prefect.cache_policies import NO_CACHE
 
-from opt2vla.control.training import train_controller
+from opt2vla.control.training import IMITATION_CURVES, selection_rank, train_controller
 from opt2vla.provenance import FCT_TRAINING_PACKAGES
 from schemas.artifacts import ArtifactRef
 from schemas.control import PPOSettings, Variant
@@ -29,6 +29,24 @@ def controller_artifact(skill: str, variant: Variant, settings: PPOSettings, lib
 def existing_controller(skill: str, variant: Variant, settings: PPOSettings, library: ArtifactRef,
                         store_url: str) -> ArtifactRef | None:
     return controller_artifact(skill, variant, settings, library).existing(store_url)
+
+
+def kept_imitation_round(curves: dict[str, list[float]]) -> int | None:
+    """The DAgger round (from 1) that ``train_controller`` kept: the best :func:`selection_rank`, a tie going to the
+    later round as there; ``None`` without DAgger rounds."""
+    ranks = [selection_rank(at_force, error) for at_force, error in zip(
+        curves.get("imitation_success_at_force_rate", []), curves.get("imitation_force_error_n", []), strict=True)]
+    return min(range(len(ranks)), key=lambda i: (ranks[i], -i)) + 1 if ranks else None
+
+
+def training_summary(curves: dict[str, list[float]]) -> dict:
+    """Each curve's last value (``final_*``) and, with DAgger, the kept round's imitation scores (``kept_*``): the
+    last round is not the policy that ships when an earlier one ranked better."""
+    kept = kept_imitation_round(curves)
+    summary: dict = {f"final_{k}": v[-1] for k, v in curves.items() if v}
+    if kept is not None:
+        summary |= {"kept_imitation_round": kept} | {f"kept_{k}": curves[k][kept - 1] for k in IMITATION_CURVES}
+    return summary
 
 
 def embed_onnx_weights(path: Path) -> None:
@@ -55,5 +73,5 @@ def train_fct_controller(skill: str, variant: Variant, settings: PPOSettings, li
                 writer.add_file(path.name, path)
             writer.add_file("curves.json", folder / "curves.json")
             writer.summary.update({"skill": skill, "variant": Variant(variant).value, "iterations": settings.iterations,
-                                   **{f"final_{k}": v[-1] for k, v in result.curves.items() if v}})
+                                   **training_summary(result.curves)})
     return artifact.ref(writer.manifest, store_url)

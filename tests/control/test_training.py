@@ -66,6 +66,21 @@ def test_a_round_is_kept_for_success_at_the_commanded_force_not_task_success_alo
     assert selection_rank(0.5, 1.0) < selection_rank(0.5, 2.0)
 
 
+def test_the_summary_reports_the_kept_round_not_only_the_last():
+    from tasks.fct_training import training_summary
+
+    # the bench shelf rounds of results/README.md (at the force, force error), then a tie broken by the later round
+    curves = {"imitation_success_at_force_rate": [0.3, 0.1, 0.6], "imitation_force_error_n": [3.4, 14.3, 4.9],
+              "imitation_success_rate": [0.55, 0.96, 0.83], "imitation_action_mse": [1e-3, 2e-3, 3e-3]}
+    summary = training_summary(curves | {"imitation_success_at_force_rate": [0.3, 0.6, 0.1]})
+    assert summary["kept_imitation_round"] == 2 and summary["kept_imitation_success_rate"] == 0.96
+    assert summary["final_imitation_success_rate"] == 0.83  # the last round, kept apart
+    assert training_summary(curves)["kept_imitation_round"] == 3
+    tie = curves | {"imitation_success_at_force_rate": [0.6, 0.6, 0.1], "imitation_force_error_n": [4.9, 4.9, 1.0]}
+    assert training_summary(tie)["kept_imitation_round"] == 2
+    assert "kept_imitation_round" not in training_summary({"reward_per_step": [0.1, 0.2]})  # PPO only
+
+
 def test_ppo_benchmark_splits_an_iteration_into_collection_and_update(library):
     result = bench_ppo(library, "box_pickup", num_envs=4, iterations=1)
     assert result["ratio"] == pytest.approx(result["control_steps_per_s"] / result["raw_ceiling_control_steps_per_s"])
