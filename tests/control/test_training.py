@@ -69,10 +69,10 @@ def test_a_round_is_kept_for_success_at_the_commanded_force_not_task_success_alo
 def test_the_summary_reports_the_kept_round_not_only_the_last():
     from tasks.fct_training import training_summary
 
-    # the bench shelf rounds of results/README.md (at the force, force error), then a tie broken by the later round
-    curves = {"imitation_success_at_force_rate": [0.3, 0.1, 0.6], "imitation_force_error_n": [3.4, 14.3, 4.9],
+    # the bench shelf rounds of results/README.md (round 3 kept), then round 2 made the best, then a tie
+    curves = {"imitation_success_at_force_rate": [0.36, 0.14, 0.515], "imitation_force_error_n": [3.43, 14.27, 4.92],
               "imitation_success_rate": [0.55, 0.96, 0.83], "imitation_action_mse": [1e-3, 2e-3, 3e-3]}
-    summary = training_summary(curves | {"imitation_success_at_force_rate": [0.3, 0.6, 0.1]})
+    summary = training_summary(curves | {"imitation_success_at_force_rate": [0.36, 0.6, 0.1]})
     assert summary["kept_imitation_round"] == 2 and summary["kept_imitation_success_rate"] == 0.96
     assert summary["final_imitation_success_rate"] == 0.83  # the last round, kept apart
     assert training_summary(curves)["kept_imitation_round"] == 3
