@@ -1,12 +1,18 @@
 """Exploration, not a factory command: a local shelf FCT student distilled with one change to DAgger, then scored by
 the evaluation protocol (reset noise only, seed 0, the library's trajectories at 5/10/15/20 N). The preset's
-settings otherwise (`stage fct --preset local`: 64 envs, 3 rounds of 1000 steps, seed 0). Changes:
+settings otherwise (`stage fct --preset local`: 64 envs, 3 rounds of 1000 steps, seed 0). Changes (``none``: the
+preset's student, the baseline of the same run):
 
 * ``weighted``: the regression's squared error weighted 5x on the samples where the reference asks the pushing hand
   for force, so the fit is most precise where the force is set;
 * ``integrating``: where a student drives, the teacher's force integral keeps integrating the measured force error
   instead of following the executed action (``PrivilegedTeacher.follow``), so a hovering hand gets labels that push
-  by the integral's whole accumulated amount rather than one step's increment.
+  by the integral's whole accumulated amount rather than one step's increment;
+* ``residual``: the actor outputs its correction of the last executed action (``action_history``'s newest sample is
+  added to the MLP's output), so holding the action is exact and the regression fits only the teacher's correction,
+  which under ``PrivilegedTeacher.follow`` is the whole label's content;
+* ``residual_arms``: the same on the arm joints only (the joints ``follow`` carries; the legs' labels are the TO
+  stance, which the actor outputs directly as before).
 
     OMP_NUM_THREADS=1 .venv/bin/python results/explorations/shelf_dagger_variants.py \
         .factory/store 5309240a weighted .runs/shelf_weighted
@@ -19,17 +25,64 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import torch
+from rsl_rl.models import MLPModel
 
 from opt2vla.control import teacher, training
-from opt2vla.control.observations import actor_columns
+from opt2vla.control.observations import N_JOINTS, actor_columns
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import policy_actor
 from opt2vla.evaluation.force_tracking import evaluate_force_tracking
+from opt2vla.robot import g1_constants as g1
 from schemas.control import PPOSettings, Variant
 from schemas.presets import get_preset
 
 PUSHING_HAND_FORCE = actor_columns(Variant.FCT)["ref_contact_force"].start + 1  # the right hand's column
 FORCE_SAMPLE_WEIGHT = 5.0
+LAST_ACTION = slice(actor_columns(Variant.FCT)["action_history"].stop - N_JOINTS,
+                    actor_columns(Variant.FCT)["action_history"].stop)
+RESIDUAL_JOINTS = torch.ones(N_JOINTS)  # 1 where the actor outputs a correction of its last action
+
+
+class ResidualExport(torch.nn.Module):
+    """The exported actor plus the last action it reads from its raw observation vector."""
+
+    def __init__(self, inner: torch.nn.Module):
+        super().__init__()
+        self.inner, self.start, self.stop = inner, LAST_ACTION.start, LAST_ACTION.stop
+        self.register_buffer("mask", RESIDUAL_JOINTS.clone())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.inner(x) + self.mask * x[:, self.start:self.stop]
+
+
+class ResidualMLPModel(MLPModel):
+    """rsl-rl's MLP actor whose mean is the last executed action plus the MLP's output."""
+
+    def forward(self, obs, masks=None, hidden_state=None, stochastic_output=False):
+        mean = self.mlp(self.get_latent(obs, masks, hidden_state)) + RESIDUAL_JOINTS * obs["policy"][..., LAST_ACTION]
+        if stochastic_output:
+            self.distribution.update(mean)
+            return self.distribution.sample()
+        return self.distribution.deterministic_output(mean)
+
+    def as_jit(self):
+        return ResidualExport(super().as_jit())
+
+    def as_onnx(self, verbose: bool):
+        inner = super().as_onnx(verbose)
+        export = ResidualExport(inner)
+        export.get_dummy_inputs, export.input_names, export.output_names = (
+            inner.get_dummy_inputs, inner.input_names, inner.output_names)
+        return export
+
+
+def residual_runner_config(settings: PPOSettings) -> dict:
+    config = RUNNER_CONFIG(settings)
+    config["actor"]["class_name"] = ResidualMLPModel
+    return config
+
+
+RUNNER_CONFIG = training.runner_config
 
 
 def weighted_regress(actor: torch.nn.Module, optimizer: torch.optim.Optimizer, data, target: torch.Tensor,
@@ -63,12 +116,18 @@ def integrating_follow():
 
 
 def main(store: str, library_prefix: str, change: str, out: str) -> None:
-    if change == "weighted":
+    if change == "none":
+        pass
+    elif change == "weighted":
         training._regress = weighted_regress
+    elif change in ("residual", "residual_arms"):
+        training.runner_config = residual_runner_config
+        if change == "residual_arms":
+            RESIDUAL_JOINTS[:] = torch.tensor([name in g1.ARM_JOINT_NAMES for name in g1.JOINT_NAMES]).float()
     elif change == "integrating":
         teacher.PrivilegedTeacher.follow = integrating_follow()
     else:
-        raise SystemExit(f"change {change!r}: give weighted or integrating")
+        raise SystemExit(f"change {change!r}: give none, weighted, integrating, residual or residual_arms")
     (path,) = Path(store, "artifacts", "to_generation").glob(f"{library_prefix}*/library.parquet")
     library = ReferenceLibrary(pq.read_table(path))
     result = training.train_controller("shelf_push", Variant.FCT, library, get_preset("local").fct_training,
