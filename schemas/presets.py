@@ -52,6 +52,12 @@ _SHELF_POSITIONS = tuple((dx, dy) for dx in (-0.02, 0.0, 0.02) for dy in (-0.03,
 # for the tracking rewards.
 _BENCH_TRAINING = PPOSettings(num_envs=128, iterations=0, imitation_rounds=3)
 
+# Bench episodes per skill: C7 trained on 30 (76 training episodes in all) reached its lowest validation flow loss
+# at ~1 200 of its 3 000 steps and then overfit, and in closed loop its shelf palm targets were 10 cm from the
+# reference on average (results/README.md): the planner is short of data, not of steps. The plan is prefix-stable
+# (`plan_episodes`), so the first 30 episodes' shards are the ones recorded before.
+_BENCH_EPISODES = 60
+
 # VLA steps (batch 32, one core, cached features). local: C0 and C7, ~4 min each beside ~3.4 min of features in
 # `make factory` (its log, next to test runs); bench: all nine variants; paper: the paper's 40 000-step checkpoint.
 _LOCAL_VLA_STEPS = 1000
@@ -82,7 +88,8 @@ PRESETS: dict[str, Preset] = {
         BoxPickupGrid(forces_n=(3.0, *_BENCH_FORCES[4:]),
                       box_offsets_m=((0.0, 0.0), (0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02))),
     ), fct_training=_BENCH_TRAINING,
-        rollouts=RolloutConfig(episodes=30, episodes_per_shard=5, simulations_per_batch=5, recorder="teacher"),
+        rollouts=RolloutConfig(episodes=_BENCH_EPISODES, episodes_per_shard=5, simulations_per_batch=5,
+                               recorder="teacher"),
         release=ReleaseConfig(name="g1-force-bench"),
         vla=VlaTrainingConfig(variants=tuple(VARIANTS), steps=_BENCH_VLA_STEPS)),
     "paper": Preset(name="paper", to_generation=_to(
