@@ -76,13 +76,14 @@ class ResidualMLPModel(MLPModel):
         return export
 
 
+RUNNER_CONFIG = training.runner_config  # the preset's, kept before main() swaps it
+
+
 def residual_runner_config(settings: PPOSettings) -> dict:
     config = RUNNER_CONFIG(settings)
     config["actor"]["class_name"] = ResidualMLPModel
     return config
 
-
-RUNNER_CONFIG = training.runner_config
 
 
 def weighted_regress(actor: torch.nn.Module, optimizer: torch.optim.Optimizer, data, target: torch.Tensor,

@@ -14,8 +14,8 @@ import numpy as np
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from mcap.reader import make_reader
 
-INITIALIZATION_S = 1.8
-CONTROL_HZ = 200
+from opt2vla.evaluation.closed_loop import INITIALIZATION_S
+from opt2vla.sim.batched import CONTROL_DT_S
 
 
 def palms(path: Path) -> dict[str, np.ndarray]:
@@ -27,7 +27,7 @@ def palms(path: Path) -> dict[str, np.ndarray]:
                 if frame.child_frame_id.endswith("_palm"):
                     t = frame.translation
                     series.setdefault(frame.child_frame_id, []).append((t.x, t.y, t.z))
-    return {name: np.asarray(xyz)[int(INITIALIZATION_S * CONTROL_HZ):] for name, xyz in series.items()}
+    return {name: np.asarray(xyz)[round(INITIALIZATION_S / CONTROL_DT_S):] for name, xyz in series.items()}
 
 
 def main(mcap_dir: str, row: str) -> None:
