@@ -156,9 +156,8 @@ def plot_failure_flow(scores: Scores, out: Path) -> Path:
         left += counts
     ax.invert_yaxis()
     ax.set(xlabel="episodes", title="where each episode stops (first unmet gate)")
-    ax.legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))  # inside, it hid the longest rows' counts
+    fig.savefig(out, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return out
 
