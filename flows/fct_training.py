@@ -42,9 +42,9 @@ def fct_training(params: FctTrainingParams = DEFAULT_FCT_PARAMS) -> dict[str, Ar
     for skill in params.skills:
         for variant in params.variants:
             key = f"{skill}/{Variant(variant).value}"
-            ref = existing_controller(skill, variant, preset.fct_training, libraries[skill], params.store)
+            ref = existing_controller(skill, variant, preset.fct_settings(skill), libraries[skill], params.store)
             if ref is None:
-                ref = train_fct_controller(skill, variant, preset.fct_training, libraries[skill], params.store,
+                ref = train_fct_controller(skill, variant, preset.fct_settings(skill), libraries[skill], params.store,
                                            preset.seed)
             controllers[key] = ref
             progress.step(f"{key}: controller {ref.digest[:12]} {ref.summary}")

@@ -30,7 +30,7 @@ def release(params: ReleaseParams = DEFAULT_RELEASE_PARAMS) -> dict:
     preset = get_preset(params.preset)
     shards = rollouts(RolloutParams(**params.shared(), skills=params.skills))
     libraries = {s: existing_library(preset.to_generation[s], params.store) for s in params.skills}
-    controllers = {s: existing_controller(s, Variant.FCT, preset.fct_training, libraries[s], params.store)
+    controllers = {s: existing_controller(s, Variant.FCT, preset.fct_settings(s), libraries[s], params.store)
                    for s in params.skills}
     record = build_release(preset.release, params.preset, preset.seed, shards, libraries, controllers,
                            params.store, params.version)

@@ -37,7 +37,7 @@ def rollouts(params: RolloutParams = DEFAULT_ROLLOUT_PARAMS) -> dict[str, list[A
     """Record every shard of each skill (training the FCT controller first if it is missing)."""
     preset = get_preset(params.preset)
     libraries = {s: existing_library(preset.to_generation[s], params.store) for s in params.skills}
-    controllers = {s: existing_controller(s, Variant.FCT, preset.fct_training, ref, params.store) if ref else None
+    controllers = {s: existing_controller(s, Variant.FCT, preset.fct_settings(s), ref, params.store) if ref else None
                    for s, ref in libraries.items()}
     missing = [s for s, ref in controllers.items() if ref is None]
     if missing:

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from schemas.control import PPOSettings
 from schemas.dataset import ReleaseConfig, RolloutConfig
 from schemas.errors import ConfigError
+from schemas.skills import SKILLS
 from schemas.to_generation import BoxPickupGrid, ShelfPushGrid, ToGenerationConfig, WipeGrid
 from schemas.vla import VARIANTS, VlaModelConfig, VlaTrainingConfig
 
@@ -22,9 +23,22 @@ class Preset(BaseModel):
     seed: int = Field(0, description="seed recorded in every manifest")
     to_generation: dict[str, ToGenerationConfig]
     fct_training: PPOSettings = PPOSettings()
+    fct_training_by_skill: dict[str, PPOSettings] = Field(default_factory=dict, description=(
+        "a skill's own controller-training settings, replacing fct_training for that skill only"))
     rollouts: RolloutConfig = RolloutConfig()
     release: ReleaseConfig = ReleaseConfig()
     vla: VlaTrainingConfig = VlaTrainingConfig()
+
+    @model_validator(mode="after")
+    def _known_skills(self) -> Preset:
+        unknown = sorted(set(self.fct_training_by_skill) - set(SKILLS))
+        if unknown:
+            raise ValueError(f"fct_training_by_skill names unknown skills {unknown} (allowed: {', '.join(SKILLS)})")
+        return self
+
+    def fct_settings(self, skill: str) -> PPOSettings:
+        """The settings ``skill``'s controllers train with: its own entry, else the preset's ``fct_training``."""
+        return self.fct_training_by_skill.get(skill, self.fct_training)
 
 
 def _to(wipe: WipeGrid, shelf: ShelfPushGrid, pickup: BoxPickupGrid) -> dict[str, ToGenerationConfig]:
@@ -51,6 +65,11 @@ _SHELF_POSITIONS = tuple((dx, dy) for dx in (-0.02, 0.0, 0.02) for dy in (-0.03,
 # 13.1 N (one exploration run outside the repo's commands, bench library, seed 0): at this budget PPO traded force
 # for the tracking rewards.
 _BENCH_TRAINING = PPOSettings(num_envs=128, iterations=0, imitation_rounds=3)
+# Shelf has 200 reference trajectories (20 forces x 10 box positions): 128 envs visit each 0.64 times per DAgger
+# round where the local preset visits each of its 32 twice, and its kept bench student reached 51.5 % success at
+# force (82 % in Table I) against the local one's 100 %. 256 envs cost ~8 more minutes per round: the round's
+# 200-episode selection score, not the collection, dominates it.
+_BENCH_SHELF_TRAINING = _BENCH_TRAINING.model_copy(update={"num_envs": 256})
 
 # Bench episodes per skill: C7 trained on 30 (76 training episodes in all) reached its lowest validation flow loss
 # at ~1 200 of its 3 000 steps and then overfit, and in closed loop its shelf palm targets were 10 cm from the
@@ -87,7 +106,7 @@ PRESETS: dict[str, Preset] = {
         ShelfPushGrid(forces_n=_BENCH_FORCES, box_offsets_m=_SHELF_POSITIONS),
         BoxPickupGrid(forces_n=(3.0, *_BENCH_FORCES[4:]),
                       box_offsets_m=((0.0, 0.0), (0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02))),
-    ), fct_training=_BENCH_TRAINING,
+    ), fct_training=_BENCH_TRAINING, fct_training_by_skill={"shelf_push": _BENCH_SHELF_TRAINING},
         rollouts=RolloutConfig(episodes=_BENCH_EPISODES, episodes_per_shard=5, simulations_per_batch=5,
                                recorder="teacher"),
         release=ReleaseConfig(name="g1-force-bench"),

@@ -43,7 +43,7 @@ def evaluate_preset(preset_name: str, store_url: str, skills: list[str], variant
                     skill, Variant.FCT, library, act, controller=name, seed=seed, targets=None,
                     randomization=randomization)
             for variant in variants:
-                ref = existing_controller(skill, variant, preset.fct_training, library_ref, store_url)
+                ref = existing_controller(skill, variant, preset.fct_settings(skill), library_ref, store_url)
                 if ref is None:
                     raise ConfigError(f"no {skill} {variant.value} controller for preset {preset_name!r} in "
                                       f"{store_url}: run `opt2vla stage fct --skill {skill} --variant "

@@ -120,7 +120,7 @@ def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, var
         for skill in SKILLS:
             library_ref = existing_library(preset.to_generation[skill], store_url)
             controller_ref = None if library_ref is None else existing_controller(
-                skill, Variant.FCT, preset.fct_training, library_ref, store_url)
+                skill, Variant.FCT, preset.fct_settings(skill), library_ref, store_url)
             if controller_ref is None:
                 raise ConfigError(f"no {skill} FCT controller for preset {preset_name!r}: run `opt2vla stage fct "
                                   f"--skill {skill} --variant FCT --preset {preset_name}` first")
