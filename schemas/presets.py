@@ -66,9 +66,10 @@ _SHELF_POSITIONS = tuple((dx, dy) for dx in (-0.02, 0.0, 0.02) for dy in (-0.03,
 # for the tracking rewards.
 _BENCH_TRAINING = PPOSettings(num_envs=128, iterations=0, imitation_rounds=3)
 # Shelf has 200 reference trajectories (20 forces x 10 box positions): 128 envs visit each 0.64 times per DAgger
-# round where the local preset visits each of its 32 twice, and its kept bench student reached 51.5 % success at
-# force (82 % in Table I) against the local one's 100 %. 256 envs cost ~8 more minutes per round: the round's
-# 200-episode selection score, not the collection, dominates it.
+# round, the local preset's 64 each of its 32 twice. At 256 the bench student's Table I success rose from 82 to
+# 98 % and C7's closed-loop joint success from 40.0 to 46.7 % (shelf task 27 -> 90 %), while its force MAE grew from
+# 6.6 to 10.0 N (results/README.md). It trained in 68 min beside other jobs (128 envs: 76 min): the
+# rounds' 200-episode selection score, not the collection, dominates them.
 _BENCH_SHELF_TRAINING = _BENCH_TRAINING.model_copy(update={"num_envs": 256})
 
 # Bench episodes per skill: C7 trained on 30 (76 training episodes in all) reached its lowest validation flow loss
