@@ -35,7 +35,8 @@ def timed(name: str, function: Callable) -> Callable:
 def main(store: str, skill: str, digest_prefix: str) -> None:
     (path,) = Path(store, "artifacts", "to_generation").glob(f"{digest_prefix}*/library.parquet")
     library = ReferenceLibrary(pq.read_table(path))
-    settings = get_preset(os.environ.get("PRESET", "local")).fct_training.model_copy(update={"imitation_rounds": 1})
+    preset = get_preset(os.environ.get("PRESET", "local"))
+    settings = preset.fct_settings(skill).model_copy(update={"imitation_rounds": 1})
     training.collect_dagger_round = timed("collection", training.collect_dagger_round)
     training._regress = timed("regression", training._regress)
     training.selection_score = timed("selection", training.selection_score)

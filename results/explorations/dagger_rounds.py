@@ -53,9 +53,9 @@ def patched(self, *a, **k):
 
 teacher.PrivilegedTeacher.__init__ = patched
 preset = get_preset(preset_name)
-settings = preset.fct_training.model_copy(
+settings = preset.fct_settings(skill).model_copy(
     update={
-        k: type(getattr(preset.fct_training, k))(os.environ[v])
+        k: type(getattr(preset.fct_settings(skill), k))(os.environ[v])
         for k, v in (
             ("imitation_steps", "STEPS"),
             ("imitation_rounds", "ROUNDS"),
