@@ -96,6 +96,14 @@ def _score_batch(skill: str, library, controller, planner, episodes: list, mcap:
     return scores
 
 
+def diagnosis_logs(mcap_dir: Path, row: str, scores: Scores) -> tuple[dict[str, dict[str, Path]], list[str]]:
+    """The logs the tracking plots of ``row`` draw (scene 0 of each skill and prompt), and the names of those not
+    in ``mcap_dir``: a cached batch writes no log, so a cache copied into a new folder comes without them."""
+    files = {skill: {band: mcap_dir / f"{row}_{skill}_{band}_00.mcap" for band in scores[row][skill]}
+             for skill in scores[row]}
+    return files, [path.name for bands in files.values() for path in bands.values() if not path.is_file()]
+
+
 def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, variants: list[str] | None,
                  out_dir: Path, command: str, scenes: int = SCENES_PER_SKILL, mcap: bool = True,
                  oracles_only: bool = False) -> dict:
@@ -151,10 +159,14 @@ def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, var
     plot_failure_flow(scores, out_dir / "closed_loop_failures.png")
     diagnosed = DIAGNOSED_ROW if DIAGNOSED_ROW in scores else next(iter(variants), None)
     if mcap_dir is not None and diagnosed is not None:
-        files = {skill: {band: mcap_dir / f"{diagnosed}_{skill}_{band}_00.mcap" for band in scores[diagnosed][skill]}
-                 for skill in scores[diagnosed]}
-        plot_tracking_diagnostics(files, diagnosed, INITIALIZATION_S, out_dir / f"closed_loop_{diagnosed}_tracking.png")
-        plot_palm_errors(files, diagnosed, INITIALIZATION_S, out_dir / f"closed_loop_{diagnosed}_palm_error.png")
+        files, missing = diagnosis_logs(mcap_dir, diagnosed, scores)
+        if missing:
+            progress.step(f"{diagnosed} tracking plots skipped: {len(missing)} logs such as {missing[0]} are not in "
+                          f"{mcap_dir} (their batches were read from a cache that came without its logs)")
+        else:
+            plot_tracking_diagnostics(files, diagnosed, INITIALIZATION_S,
+                                      out_dir / f"closed_loop_{diagnosed}_tracking.png")
+            plot_palm_errors(files, diagnosed, INITIALIZATION_S, out_dir / f"closed_loop_{diagnosed}_palm_error.png")
     (out_dir / "provenance.json").write_text(json.dumps(
         {"command": command, "preset": preset_name,
          "release": release and f"{release['name']}@{release['version']}",

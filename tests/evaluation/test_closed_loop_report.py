@@ -106,3 +106,16 @@ def test_a_scored_batch_is_kept_and_a_rerun_resumes_from_it(tmp_path) -> None:
     assert _cached_batch(tmp_path, key, must_not_run) == scores  # same key: read back, equal field for field
     assert _cached_batch(tmp_path, key | {"band": "strong"}, lambda: scores[:1]) == scores[:1]
     assert len(list(tmp_path.glob("*.json"))) == 2
+
+
+def test_the_tracking_plots_name_the_logs_a_copied_cache_came_without(tmp_path) -> None:
+    from tasks.vla_evaluation import diagnosis_logs
+
+    scores = {"C7": {"wipe": {"gentle": [], "firm": []}, "shelf_push": {"gentle": []}}}
+    (tmp_path / "C7_wipe_gentle_00.mcap").write_bytes(b"")
+    (tmp_path / "C7_shelf_push_gentle_00.mcap").write_bytes(b"")
+    files, missing = diagnosis_logs(tmp_path, "C7", scores)
+    assert files["wipe"]["firm"] == tmp_path / "C7_wipe_firm_00.mcap"
+    assert missing == ["C7_wipe_firm_00.mcap"]
+    (tmp_path / "C7_wipe_firm_00.mcap").write_bytes(b"")
+    assert diagnosis_logs(tmp_path, "C7", scores)[1] == []
