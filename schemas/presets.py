@@ -73,9 +73,10 @@ _BENCH_TRAINING = PPOSettings(num_envs=128, iterations=0, imitation_rounds=3)
 _BENCH_SHELF_TRAINING = _BENCH_TRAINING.model_copy(update={"num_envs": 256})
 
 # Bench episodes per skill: C7 trained on 30 (76 training episodes in all) reached its lowest validation flow loss
-# at ~1 200 of its 3 000 steps and then overfit, and in closed loop its shelf palm targets were 10 cm from the
-# reference on average (results/README.md): the planner is short of data, not of steps. The plan is prefix-stable
-# (`plan_episodes`), so the first 30 episodes' shards are the ones recorded before.
+# at ~1 200 of its 3 000 steps and then overfit. On 60 the lowest is at 2 450 and its shelf palm targets are 4.9 cm
+# from the reference's instead of 10.3, though its closed-loop joint success did not move (40.0 against 42.2 %;
+# results/README.md). The plan is prefix-stable (`plan_episodes`), so the first 30 episodes' shards are the ones
+# recorded before.
 _BENCH_EPISODES = 60
 
 # VLA steps (batch 32, one core, cached features). local: C0 and C7, ~4 min each beside ~3.4 min of features in

@@ -53,9 +53,10 @@ def patched(self, *a, **k):
 
 teacher.PrivilegedTeacher.__init__ = patched
 preset = get_preset(preset_name)
-settings = preset.fct_settings(skill).model_copy(
+base_settings = preset.fct_settings(skill)
+settings = base_settings.model_copy(
     update={
-        k: type(getattr(preset.fct_settings(skill), k))(os.environ[v])
+        k: type(getattr(base_settings, k))(os.environ[v])
         for k, v in (
             ("imitation_steps", "STEPS"),
             ("imitation_rounds", "ROUNDS"),
