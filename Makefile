@@ -10,7 +10,7 @@ export OMP_NUM_THREADS ?= 1
 export PREFECT_SERVER_ANALYTICS_ENABLED := false
 export HF_HUB_OFFLINE := 1
 
-.PHONY: test factory bench-results install lint clean
+.PHONY: test factory bench-results seed-store install lint clean
 
 install: $(STAMP)
 
@@ -24,11 +24,21 @@ $(STAMP): pyproject.toml requirements.lock deploy/install-system-deps.sh
 test: $(STAMP)
 	$(PY) -m pytest -q tests
 
-factory: $(STAMP)
+factory: seed-store
 	$(VENV)/bin/opt2vla factory --preset $(PRESET) --store $(STORE)
+
+# The preset's committed controllers (results/controllers/PRESET/, as `opt2vla artifacts fetch` writes them) put into
+# the store under their own digests: while the code they were trained with is unchanged, `stage fct` finds them
+# instead of training again; after a change their digest no longer matches and the stage trains anew.
+COMMITTED := $(wildcard results/controllers/$(PRESET)/*/manifest.json)
+seed-store: $(STAMP)
+ifneq ($(COMMITTED),)
+	$(VENV)/bin/opt2vla artifacts put $(dir $(COMMITTED)) --store $(STORE)
+endif
 
 # The bench preset's controllers and their Table I (hours on 2 cores; cached stage by stage, so it resumes).
 bench-results: $(STAMP)
+	$(MAKE) seed-store PRESET=bench
 	$(VENV)/bin/opt2vla stage to --preset bench --store $(STORE)
 	$(VENV)/bin/opt2vla stage fct --preset bench --store $(STORE)
 	$(VENV)/bin/opt2vla eval forces --preset bench --store $(STORE) --out results
