@@ -27,10 +27,11 @@ test: $(STAMP)
 factory: seed-store
 	$(VENV)/bin/opt2vla factory --preset $(PRESET) --store $(STORE)
 
-# The preset's committed controllers (results/controllers/PRESET/, as `opt2vla artifacts fetch` writes them) put into
-# the store under their own digests: while the code they were trained with is unchanged, `stage fct` finds them
-# instead of training again; after a change their digest no longer matches and the stage trains anew.
-COMMITTED := $(wildcard results/controllers/$(PRESET)/*/manifest.json)
+# The preset's committed controllers (results/controllers/PRESET/) and VLA planners (results/vla-policies/PRESET/),
+# as `opt2vla artifacts fetch` writes them, put into the store under their own digests: while the code they were
+# trained with is unchanged, their stage finds them instead of training again; after a change their digest no longer
+# matches and the stage trains anew.
+COMMITTED := $(wildcard results/controllers/$(PRESET)/*/manifest.json results/vla-policies/$(PRESET)/*/manifest.json)
 seed-store: $(STAMP)
 ifneq ($(COMMITTED),)
 	$(VENV)/bin/opt2vla artifacts put $(dir $(COMMITTED)) --store $(STORE)
