@@ -71,11 +71,6 @@ _BENCH_TRAINING = PPOSettings(num_envs=128, iterations=0, imitation_rounds=3)
 # 6.6 to 10.0 N (results/README.md). It trained in 68 min beside other jobs (128 envs: 76 min): the
 # rounds' 200-episode selection score, not the collection, dominates them.
 _BENCH_SHELF_TRAINING = _BENCH_TRAINING.model_copy(update={"num_envs": 256})
-# Wipe regresses 3000 steps a round: its round-1 action MSE fell from 0.0015 to 0.0007 and its Table I force MAE from
-# 2.5 to 1.6 N (paper 1.7) at 100 % success (results/README.md, "Imitation steps"). The same on shelf kept a round at
-# 33 % success at the force and 6.9 N where 1000 steps keep 47 % and 6.7 N: its force error is not a fitting error.
-# Pickup at 3000 is untried (the wipe student took 73 min instead of 27 beside the shelf's).
-_BENCH_WIPE_TRAINING = _BENCH_TRAINING.model_copy(update={"imitation_steps": 3000})
 
 # Bench episodes per skill: C7 trained on 30 (76 training episodes in all) reached its lowest validation flow loss
 # at ~1 200 of its 3 000 steps and then overfit. On 60 the lowest is at 2 450 and its shelf palm targets are 4.9 cm
@@ -113,8 +108,7 @@ PRESETS: dict[str, Preset] = {
         ShelfPushGrid(forces_n=_BENCH_FORCES, box_offsets_m=_SHELF_POSITIONS),
         BoxPickupGrid(forces_n=(3.0, *_BENCH_FORCES[4:]),
                       box_offsets_m=((0.0, 0.0), (0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02))),
-    ), fct_training=_BENCH_TRAINING,
-        fct_training_by_skill={"shelf_push": _BENCH_SHELF_TRAINING, "wipe": _BENCH_WIPE_TRAINING},
+    ), fct_training=_BENCH_TRAINING, fct_training_by_skill={"shelf_push": _BENCH_SHELF_TRAINING},
         rollouts=RolloutConfig(episodes=_BENCH_EPISODES, episodes_per_shard=5, simulations_per_batch=5,
                                recorder="teacher"),
         release=ReleaseConfig(name="g1-force-bench"),

@@ -13,8 +13,7 @@ from schemas.skills import SKILLS
 def test_a_skill_entry_replaces_the_shared_settings_for_that_skill_only() -> None:
     bench = get_preset("bench")
     assert bench.fct_settings("shelf_push") == bench.fct_training_by_skill["shelf_push"] != bench.fct_training
-    assert bench.fct_settings("wipe") == bench.fct_training_by_skill["wipe"] != bench.fct_training
-    assert bench.fct_settings("box_pickup") == bench.fct_training
+    assert bench.fct_settings("wipe") == bench.fct_settings("box_pickup") == bench.fct_training
 
 
 def test_presets_without_entries_train_every_skill_alike() -> None:
