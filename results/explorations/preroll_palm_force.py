@@ -17,21 +17,24 @@ from mcap.reader import make_reader
 from opt2vla.evaluation.closed_loop import INITIALIZATION_S
 from opt2vla.sim.batched import CONTROL_DT_S
 
+INITIALIZATION_STEPS = round(INITIALIZATION_S / CONTROL_DT_S)
+
 
 def palm_forces(path: Path) -> np.ndarray:
-    """(T, 4) measured left, issued left, measured right, issued right palm force (N) over the initialization."""
+    """(T, 4) measured left, issued left, measured right, issued right palm force (N) over the whole episode."""
     rows = []
     with open(path, "rb") as stream:
         for _, _, message in make_reader(stream).iter_messages(topics=["/palm_force"]):
             sample = json.loads(message.data)
             rows.append([sample[f"{hand}_palm"][key]
                          for hand in ("left", "right") for key in ("measured", "reference")])
-    return np.asarray(rows)[:round(INITIALIZATION_S / CONTROL_DT_S)]
+    return np.asarray(rows)
 
 
 def main(mcap_dir: str, skill: str, *rows: str) -> None:
     for row in rows:
-        runs = [palm_forces(path) for path in sorted(Path(mcap_dir).glob(f"{row}_{skill}_*.mcap"))]
+        paths = sorted(Path(mcap_dir).glob(f"{row}_{skill}_*.mcap"))
+        runs = [palm_forces(path)[:INITIALIZATION_STEPS] for path in paths]
         left, right = (np.mean([run[:, column].mean() for run in runs]) for column in (0, 2))
         issued = max(run[:, [1, 3]].max() for run in runs)
         pressing = np.mean([(run[:, 2] > 5.0).mean() for run in runs])

@@ -7,27 +7,15 @@ Per row, over its wipe episodes: the right-palm target's and the measured right 
 from where VLA control starts, the mean horizontal palm-target gap, and the contact: the share of samples at zero
 measured force between the first and the last contact, and the episodes with such a break."""
 
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
-from mcap.reader import make_reader
+from preroll_palm_force import INITIALIZATION_STEPS, palm_forces
 from vla_target_gap import palms
-
-from opt2vla.evaluation.closed_loop import INITIALIZATION_S
-from opt2vla.sim.batched import CONTROL_DT_S
 
 CONTACT_N = 0.5
 ZERO_N = 0.05
-
-
-def right_palm_force(path: Path) -> np.ndarray:
-    """(T,) measured right palm force (N) after the initialization."""
-    with open(path, "rb") as stream:
-        force = [json.loads(message.data)["right_palm"]["measured"]
-                 for _, _, message in make_reader(stream).iter_messages(topics=["/palm_force"])]
-    return np.asarray(force)[round(INITIALIZATION_S / CONTROL_DT_S):]
 
 
 def horizontal_travel(xyz: np.ndarray) -> float:
@@ -38,7 +26,7 @@ def main(mcap_dir: str, *rows: str) -> None:
     for row in rows:
         target, palm, gap, zero_share, breaks = [], [], [], [], []
         for path in sorted(Path(mcap_dir).glob(f"{row}_wipe_*.mcap")):
-            run, force = palms(path), right_palm_force(path)
+            run, force = palms(path), palm_forces(path)[INITIALIZATION_STEPS:, 2]  # the measured right palm
             target.append(horizontal_travel(run["target_right_palm"]))
             palm.append(horizontal_travel(run["measured_right_palm"]))
             gap.append(np.linalg.norm(run["measured_right_palm"][:, :2] - run["target_right_palm"][:, :2],
