@@ -26,6 +26,7 @@ from opt2vla.evaluation.closed_loop_report import (
     plot_tracking_diagnostics,
     tracking_table,
 )
+from opt2vla.evaluation.commanded_teacher import commanded_teacher_actor
 from opt2vla.evaluation.protocol import EpisodeScore, score_episode
 from opt2vla.evaluation.scenes import INFERENCE_SEED, SCENES_PER_SKILL, SIMULATOR_SEED, scene_set
 from opt2vla.provenance import _SCENES, code_version
@@ -59,6 +60,9 @@ CLOSED_LOOP_PACKAGES = ("opt2vla.evaluation.closed_loop", "opt2vla.evaluation.pr
 CACHE_DIR = "closed_loop_cache"
 DIAGNOSED_ROW = "C7"
 """The row whose force tracking over time is plotted (the paper's planner), else the first variant."""
+TEACHER_ROW = f"{DIAGNOSED_ROW}_teacher"
+"""That planner's commands executed by the privileged teacher (``commanded_teacher``): the planner's score with a
+controller that tracks its commands, which tells the planner's failures from the student's."""
 MCAP_DIR = "mcap"
 """Every episode's 200 Hz log (the release's topics; ``/command`` holds the issued commands), for Foxglove."""
 """Per (row, skill, prompt) batch, its scored episodes, keyed by everything they depend on: a rerun resumes."""
@@ -138,10 +142,13 @@ def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, var
             digests["libraries"][skill], digests["controllers"][skill] = library_ref.digest, controller_ref.digest
             rows = {"oracle": (student, None), "oracle_teacher": (teacher_actor, None)} | {
                 v: (student, planners[v].predict_action_chunk) for v in variants}
+            if DIAGNOSED_ROW in variants:
+                rows[TEACHER_ROW] = (commanded_teacher_actor, planners[DIAGNOSED_ROW].predict_action_chunk)
             batches = [(row, band, eps) for row in rows for band, eps in scene_set(skill, library, scenes).items()]
             for row, band, episodes in progress.track(batches, description=f"closed loop {skill}"):
                 run = partial(_score_batch, skill, library, *rows[row], episodes, mcap_dir, f"{row}_{skill}_{band}")
-                key = {"row": row, "planner": digests["vla_training"].get(row), "skill": skill, "band": band,
+                planner = DIAGNOSED_ROW if row == TEACHER_ROW else row
+                key = {"row": row, "planner": digests["vla_training"].get(planner), "skill": skill, "band": band,
                        "controller": controller_ref.digest, "library": library_ref.digest,
                        "episodes": [asdict(e) for e in episodes], "seeds": [SIMULATOR_SEED, INFERENCE_SEED]}
                 scores.setdefault(row, {}).setdefault(skill, {})[band] = _cached_batch(out_dir / CACHE_DIR, key, run)

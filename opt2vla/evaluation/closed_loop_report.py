@@ -103,7 +103,8 @@ def markdown(table: dict, tracking: dict) -> str:
         lines.append(f"| {row} | " + " | ".join(cells) + " |")
     note = ("Scored with the paper's protocol (`opt2vla/evaluation/protocol.py`) from the start of VLA control. "
             "`oracle`: the FCT controller driven by the reference commands; `oracle_teacher`: the privileged "
-            f"teacher on the same references. Paper's C7 joint SR: {PAPER_C7_JOINT}.")
+            "teacher on the same references; `C7_teacher`: C7's commands executed by that teacher (the planner with "
+            f"a controller that tracks its commands). Paper's C7 joint SR: {PAPER_C7_JOINT}.")
     return "\n".join(lines) + f"\n\n{note}\n"
 
 
