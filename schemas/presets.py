@@ -95,7 +95,7 @@ PRESETS: dict[str, Preset] = {
         rollouts=RolloutConfig(episodes=2, episodes_per_shard=2, simulations_per_batch=2, recorder="teacher"),
         release=ReleaseConfig(name="g1-force-smoke"),
         vla=VlaTrainingConfig(steps=4, batch_size=4, eval_every=2, model=VlaModelConfig(width=32, heads=2,
-                                                                                        dit_layers=1))),
+                                                                                        dit_layers=2))),
     "local": Preset(name="local", to_generation=_to(
         WipeGrid(forces_n=_LOCAL_FORCES, table_heights_m=(0.66, 0.67, 0.68)),
         ShelfPushGrid(forces_n=_LOCAL_FORCES, box_offsets_m=((0.0, 0.0), (0.03, 0.0), (0.0, 0.03), (-0.02, -0.02))),

@@ -60,7 +60,8 @@ class VlaModelConfig(BaseModel):
 
     width: int = Field(256, ge=16, description="the action model's token width (DiT inner dim)")
     heads: int = Field(4, ge=1, description="attention heads; width must be a multiple")
-    dit_layers: int = Field(4, ge=1)
+    dit_layers: int = Field(4, ge=2, description="DiT blocks, cross-attention and self-attention alternating: at "
+                            "least one of each, or the state and torque tokens cannot reach the actions")
     backbone_attention_layers: int = Field(1, ge=1, description="self-attention over the backbone tokens")
     inference_steps: int = Field(4, ge=1, description="Euler steps of the flow at inference")
     image_size: tuple[int, int] = Field((128, 160), description="(height, width) the chest image is resized to")

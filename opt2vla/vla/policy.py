@@ -4,9 +4,13 @@ GR00T N1.5 flow-matching action model.
 What is GR00T's and what is ours:
 
 * the action model is ``lerobot.policies.groot``'s :class:`FlowmatchingActionHead` (its backbone-output LayerNorm
-  and self-attention, the state encoder, the cross-attention DiT, Beta(1.5, 1) time sampling, Euler steps at
-  inference), fed with our own backbone tokens instead of the Eagle VLM's; one change, for speed only: its
-  category-specific linear layers take a single-embodiment fast path (:func:`_one_embodiment_linear`);
+  and self-attention, the state encoder, the DiT, Beta(1.5, 1) time sampling, Euler steps at inference), fed with
+  our own backbone tokens instead of the Eagle VLM's; one change, for speed only: its category-specific linear
+  layers take a single-embodiment fast path (:func:`_one_embodiment_linear`);
+* the DiT interleaves self-attention over its own sequence (every second block) with the cross-attention to the
+  backbone tokens, as GR00T N1.5 configures it. LeRobot's default is cross-attention only, under which every token
+  of (state, torque, future tokens, actions) attends to the backbone alone and the state and torque tokens never
+  reach the actions: planners trained that way predicted bit-identical chunks for any state history;
 * connectors: one linear projection per encoder (vision tokens, text tokens) into the action model's width;
 * the dedicated torque token (C6-C8) is composed into the head, not re-implemented: its state encoder is wrapped
   by :class:`StateAndTorqueEncoder`, which encodes the kinematic history with GR00T's category-specific MLP and the
@@ -161,7 +165,8 @@ def _action_head(config: Opt2VlaConfig):
         num_inference_timesteps=config.inference_steps, max_seq_len=CHUNK, use_vlln=True,
         diffusion_model_cfg={"num_attention_heads": config.heads, "attention_head_dim": head_dim,
                              "output_dim": config.width, "num_layers": config.dit_layers, "dropout": 0.0,
-                             "final_dropout": False, "cross_attention_dim": config.width},
+                             "final_dropout": False, "cross_attention_dim": config.width,
+                             "interleave_self_attention": True},
         vl_self_attention_cfg={"num_attention_heads": config.heads, "attention_head_dim": head_dim,
                                "num_layers": config.backbone_attention_layers, "dropout": 0.0,
                                "final_dropout": False})

@@ -55,7 +55,7 @@ class _CountingPlanner:
 
     def __init__(self) -> None:
         torch.manual_seed(0)
-        self.policy = Opt2VlaPolicy(Opt2VlaConfig(variant="C7", device="cpu", width=32, heads=2, dit_layers=1))
+        self.policy = Opt2VlaPolicy(Opt2VlaConfig(variant="C7", device="cpu", width=32, heads=2, dit_layers=2))
         self.policy.eval()
         self.batches: list[dict] = []
         self.chunks: list[torch.Tensor] = []

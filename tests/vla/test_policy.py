@@ -8,19 +8,19 @@ import pytest
 import torch
 
 from opt2vla.vla.policy import STATE_DIM, Opt2VlaConfig, Opt2VlaPolicy, StateAndTorqueEncoder
-from opt2vla.vla.samples import make_batch
+from opt2vla.vla.samples import STATE_KEY, TEXT_TOKENS_KEY, VISION_TOKENS_KEY, make_batch
 from opt2vla.vla.training import policy_config, train_variant
 from schemas.dataset import CAMERA_KEY
 from schemas.errors import ConfigError
 from schemas.vla import CHUNK, VARIANTS, VlaModelConfig, VlaTrainingConfig, variant_spec
 
-SMALL = VlaModelConfig(width=32, heads=2, dit_layers=1)
+SMALL = VlaModelConfig(width=32, heads=2, dit_layers=2)
 N_TORQUE = 14
 
 
 def _policy(variant: str, **kwargs) -> Opt2VlaPolicy:
     torch.manual_seed(0)
-    return Opt2VlaPolicy(Opt2VlaConfig(variant=variant, device="cpu", width=32, heads=2, dit_layers=1, **kwargs))
+    return Opt2VlaPolicy(Opt2VlaConfig(variant=variant, device="cpu", width=32, heads=2, dit_layers=2, **kwargs))
 
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
@@ -48,6 +48,27 @@ def test_c0_ignores_the_torque_and_c4_reads_its_history() -> None:
     assert torch.equal(c0._state_vector(state), c0._state_vector(changed_past))  # history 1: the newest only
     assert not torch.equal(c4._state_vector(state), c4._state_vector(changed_torque))
     assert not torch.equal(c4._state_vector(state), c4._state_vector(changed_past))
+
+
+@pytest.mark.parametrize("variant", ["C0", "C4", "C7"])
+def test_the_predicted_chunk_answers_the_state_and_torque_history_the_variant_reads(variant: str) -> None:
+    """At the action model's output, not only at its state encoder: the DiT's self-attention carries the state
+    (and torque) tokens to the action tokens (with cross-attention alone no state changes any chunk)."""
+    policy = _policy(variant).eval()
+    state = torch.randn(1, 10, STATE_DIM)
+    changed_torque, changed_past, changed_now = state.clone(), state.clone(), state.clone()
+    changed_torque[..., STATE_DIM - N_TORQUE:] += 5.0
+    changed_past[:, 0, :STATE_DIM - N_TORQUE] += 5.0
+    changed_now[:, -1, :STATE_DIM - N_TORQUE] += 5.0
+    tokens = {VISION_TOKENS_KEY: torch.randn(1, 4, 1280), TEXT_TOKENS_KEY: torch.randn(1, 16, 384)}
+
+    def chunk(history: torch.Tensor) -> torch.Tensor:
+        torch.manual_seed(0)  # the same flow noise
+        return policy.predict_action_chunk({STATE_KEY: history, **tokens})
+
+    reads = {"now": True, "past": VARIANTS[variant].history > 1, "torque": VARIANTS[variant].torque.value != "none"}
+    for name, history in (("now", changed_now), ("past", changed_past), ("torque", changed_torque)):
+        assert (not torch.equal(chunk(history), chunk(state))) == reads[name], name
 
 
 def test_unknown_variant_is_one_clear_error() -> None:
