@@ -13,12 +13,17 @@ preset's student, the baseline of the same run):
   which under ``PrivilegedTeacher.follow`` is the whole label's content;
 * ``residual_arms``: the same on the arm joints only (the joints ``follow`` carries; the legs' labels are the TO
   stance, which the actor outputs directly as before).
+* ``force_input``: the actor also observes the true palm contact forces (the critic's ``contact_force`` row):
+  privileged, not deployable, an upper bound for what any estimate of the contact force from the joint torques
+  could give the student.
 
     OMP_NUM_THREADS=1 .venv/bin/python results/explorations/shelf_dagger_variants.py \
         .factory/store 5309240a weighted .runs/shelf_weighted
 
-Arguments: the store folder, a prefix of the local shelf TO library's digest, the change, an output folder."""
+Arguments: the store folder, a prefix of the shelf TO library's digest, the change, an output folder, and the
+preset whose shelf settings train the student (default ``local``; ``bench``: 256 envs, 3 rounds)."""
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -27,7 +32,7 @@ import pyarrow.parquet as pq
 import torch
 from rsl_rl.models import MLPModel
 
-from opt2vla.control import teacher, training
+from opt2vla.control import observations, teacher, training
 from opt2vla.control.observations import N_JOINTS, actor_columns
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import policy_actor
@@ -116,7 +121,15 @@ def integrating_follow():
     return follow
 
 
-def main(store: str, library_prefix: str, change: str, out: str) -> None:
+def force_observing_table() -> tuple[observations.ObsTerm, ...]:
+    """The observation table with the contact force an actor input (placed after the force references)."""
+    table = [t for t in observations.OBSERVATION_TABLE if t.name != "contact_force"]
+    force = next(t for t in observations.OBSERVATION_TABLE if t.name == "contact_force")
+    at = next(i for i, t in enumerate(table) if t.name == "ref_contact_force") + 1
+    return (*table[:at], dataclasses.replace(force, actor=True), *table[at:])
+
+
+def main(store: str, library_prefix: str, change: str, out: str, preset: str = "local") -> None:
     if change == "none":
         pass
     elif change == "weighted":
@@ -125,14 +138,17 @@ def main(store: str, library_prefix: str, change: str, out: str) -> None:
         training.runner_config = residual_runner_config
         if change == "residual_arms":
             RESIDUAL_JOINTS[:] = torch.tensor([name in g1.ARM_JOINT_NAMES for name in g1.JOINT_NAMES]).float()
+    elif change == "force_input":
+        observations.OBSERVATION_TABLE = force_observing_table()
     elif change == "integrating":
         teacher.PrivilegedTeacher.follow = integrating_follow()
     else:
-        raise SystemExit(f"change {change!r}: give none, weighted, integrating, residual or residual_arms")
+        raise SystemExit(f"change {change!r}: give none, weighted, integrating, residual, residual_arms or "
+                         "force_input")
     (path,) = Path(store, "artifacts", "to_generation").glob(f"{library_prefix}*/library.parquet")
     library = ReferenceLibrary(pq.read_table(path))
-    result = training.train_controller("shelf_push", Variant.FCT, library, get_preset("local").fct_training,
-                                       Path(out), seed=0)
+    settings = get_preset(preset).fct_settings("shelf_push")
+    result = training.train_controller("shelf_push", Variant.FCT, library, settings, Path(out), seed=0)
     print("per round:", {k: [round(x, 4) for x in v] for k, v in result.curves.items() if v}, flush=True)
     scored = evaluate_force_tracking("shelf_push", Variant.FCT, library,
                                      policy_actor(torch.jit.load(str(result.policy_jit))), seed=0)
@@ -144,4 +160,4 @@ def main(store: str, library_prefix: str, change: str, out: str) -> None:
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:5])
+    main(*sys.argv[1:6])
