@@ -4,10 +4,10 @@ On the release's held-out episodes (the training split's validation episodes) of
 0.8 and 1.0 s after the release's command starts to squeeze, the planner's first-step palm force (both hands'
 mean) with the true inputs, and with one input replaced by its value 0.3 s *before* the squeeze: the whole state
 history (kinematics and arm torques), the chest camera's vision tokens, or both; and with the arm torque columns of
-the true history replaced by the episode's first frame's. A planner that commands from the prompt and the scene
-keeps its squeeze; one that reads it from what the squeeze does to the robot or the image (a copy of the
-controller's response) loses it, and in closed loop, under a controller that presses only what it is told, never
-starts it.
+the true history replaced by the episode's first frame's. The input whose earlier value takes the squeeze away is
+the one the planner reads the squeeze's moment from (the phase, or the squeeze's own effect on the robot or the
+image: an earlier input shows both as not yet there, so this test does not tell them apart); an input it does not
+read changes nothing.
 
     .venv/bin/python results/explorations/vla_input_freeze.py .factory/store bench C7
 
