@@ -100,8 +100,9 @@ def eval_vla(
     """Closed-loop evaluation with the paper's protocol: each variant plans at 5 Hz from the chest camera, the
     prompt and the state/torque history, the skill's FCT controller executes at 200 Hz; scenes x three prompts per
     skill (simulator seed 123, inference seed 0), scored by command windows, prompt band and mean force. Rows:
-    `oracle` (the FCT controller on the reference commands), `oracle_teacher` (the privileged teacher on them) and
-    the variants. Writes Tables II-IV (JSON, Markdown), per-episode scores, failure breakdown, heatmaps."""
+    `oracle` (the FCT controller on the reference commands), `oracle_teacher` (the privileged teacher on them), the
+    variants and, with C7, `C7_teacher` (C7's commands executed by the teacher: the planner's failures apart from the
+    controller's). Writes Tables II-IV (JSON, Markdown), per-episode scores, failure breakdown, heatmaps."""
     from tasks.vla_evaluation import evaluate_vla
 
     if oracles_only and (variant or release):
