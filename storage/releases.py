@@ -29,6 +29,7 @@ FORMATS: dict[str, tuple[str, ...]] = {"lerobot": ("lerobot/",), "gr00t": ("gr00
 """Top-level folders of each pull format; every pull also takes the card, metadata and provenance files."""
 SHARED_PREFIXES = ("README.md", "card/", "meta/", "provenance/")
 _NAME = re.compile(r"^[a-z0-9][a-z0-9_.-]{0,63}$")
+_NUMBERED = re.compile(r"v([0-9]+)")
 
 
 class ReleaseError(StorageError):
@@ -84,6 +85,13 @@ def list_releases(store: ObjectStore, name: str | None = None) -> list[dict]:
     for r in records:
         r["latest"] = latest[r["name"]] == r["version"]
     return sorted(records, key=lambda r: (r["name"], r["created"]))
+
+
+def next_version(store: ObjectStore, name: str) -> str:
+    """``v<N+1>`` for the highest ``v<N>`` published of ``name`` (``v1`` for none): versions a store is missing, or
+    ones named otherwise, never make the next number repeat or fall behind the newest."""
+    numbers = [int(match[1]) for r in list_releases(store, name) if (match := _NUMBERED.fullmatch(r["version"]))]
+    return f"v{max(numbers, default=0) + 1}"
 
 
 def latest_version(store: ObjectStore, name: str) -> str | None:

@@ -18,7 +18,7 @@ from opt2vla.robot.model import asset_dir
 from schemas.artifacts import ArtifactRef
 from schemas.dataset import ReleaseConfig
 from storage import ObjectStore, fetch_artifact, open_store
-from storage.releases import RELEASE_STAGE, download_and_load, list_releases, publish_release
+from storage.releases import RELEASE_STAGE, download_and_load, list_releases, next_version, publish_release
 from tasks.quiet import quiet_media_and_progress
 from tasks.stage import StageArtifact
 
@@ -35,10 +35,6 @@ def _upstream(shards: dict[str, list[ArtifactRef]], libraries: dict[str, Artifac
 def release_artifact(config: ReleaseConfig, shards, libraries, controllers) -> StageArtifact:
     return StageArtifact(RELEASE_STAGE, RELEASE_PACKAGES, config.model_dump(mode="json"),
                          _upstream(shards, libraries, controllers))
-
-
-def _next_version(store, name: str) -> str:
-    return f"v{len(list_releases(store, name)) + 1}"
 
 
 @task(name="build-release", task_run_name="release {config.name}", log_prints=False)
@@ -64,7 +60,7 @@ def build_release(config: ReleaseConfig, preset: str, seed: int, shards: dict[st
                              artifact)
     else:
         summary = built.summary
-    record = publish_release(store, config.name, version or _next_version(store, config.name), artifact.digest,
+    record = publish_release(store, config.name, version or next_version(store, config.name), artifact.digest,
                              summary)
     create_markdown_artifact(release_markdown(record, store_url),
                              key=f"release-{config.name.replace('_', '-').replace('.', '-')}")

@@ -10,6 +10,7 @@ from storage.releases import (
     RELEASE_STAGE,
     ReleaseError,
     list_releases,
+    next_version,
     publish_release,
     pull_release,
     resolve_release,
@@ -39,6 +40,15 @@ def test_versions_are_immutable_and_latest_moves(store):
     assert [(r["version"], r["latest"]) for r in list_releases(store)] == [("v1", False), ("v2", True)]
     with pytest.raises(ReleaseError, match=r"versions: v1, v2"):
         resolve_release(store, "g1-test@v9")
+
+
+def test_the_next_version_follows_the_highest_number_not_the_count(store):
+    a, b = _release_artifact(store, "a"), _release_artifact(store, "b")
+    assert next_version(store, "g1-test") == "v1"
+    publish_release(store, "g1-test", "v3", a, {})  # a store that holds only a later version (the others lost)
+    publish_release(store, "g1-test", "rc-1", b, {})
+    assert next_version(store, "g1-test") == "v4"
+    assert next_version(store, "g1-other") == "v1"
 
 
 def test_pull_by_format_resumes_and_verify_names_a_corrupted_file(store, tmp_path):
