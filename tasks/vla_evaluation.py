@@ -56,7 +56,12 @@ def _planners(preset_name: str, store_url: str, release: dict, variants: list[st
 
 
 CLOSED_LOOP_PACKAGES = ("opt2vla.evaluation.closed_loop", "opt2vla.evaluation.protocol", "opt2vla.evaluation.scenes",
-                        "opt2vla.control", "opt2vla.sim", "opt2vla.vla", *_SCENES)
+                        "opt2vla.evaluation.force_tracking", "opt2vla.evaluation.commanded_teacher", "opt2vla.control",
+                        "opt2vla.sim", "opt2vla.rollouts", "opt2vla.dataset.mcap_log", "opt2vla.vla.samples",
+                        "schemas.control", "schemas.dataset", "schemas.vla", *_SCENES)
+"""The code every row runs: the closed loop and its scoring, the controllers' env, the simulator, the logs."""
+PLANNER_PACKAGES = (*CLOSED_LOOP_PACKAGES, "opt2vla.vla")
+"""A planner's row runs the planner's inference besides; the oracle rows' cached batches survive a planner change."""
 CACHE_DIR = "closed_loop_cache"
 DIAGNOSED_ROW = "C7"
 """The row whose force tracking over time is plotted (the paper's planner), else the first variant."""
@@ -75,7 +80,8 @@ def _score_from(record: dict) -> EpisodeScore:
 
 
 def _cached_batch(cache: Path, key: dict, run: Callable[[], list[EpisodeScore]]) -> list[EpisodeScore]:
-    path = cache / f"{artifact_digest('closed_loop', code_version(*CLOSED_LOOP_PACKAGES), key, {})[:24]}.json"
+    code = code_version(*(PLANNER_PACKAGES if key.get("planner") else CLOSED_LOOP_PACKAGES))
+    path = cache / f"{artifact_digest('closed_loop', code, key, {})[:24]}.json"
     if path.is_file():
         return [_score_from(r) for r in json.loads(path.read_text())]
     scores = run()

@@ -108,6 +108,22 @@ def test_a_scored_batch_is_kept_and_a_rerun_resumes_from_it(tmp_path) -> None:
     assert len(list(tmp_path.glob("*.json"))) == 2
 
 
+def test_a_planner_code_change_reruns_the_planner_rows_and_keeps_the_oracle_rows(tmp_path, monkeypatch) -> None:
+    import tasks.vla_evaluation as evaluation
+
+    scores = [_score(True, True, True)]
+    oracle, planner = {"row": "oracle", "planner": None}, {"row": "C7", "planner": "digest-of-c7"}
+    for key in (oracle, planner):
+        evaluation._cached_batch(tmp_path, key, lambda: scores)
+    monkeypatch.setattr(evaluation, "PLANNER_PACKAGES", (*evaluation.PLANNER_PACKAGES, "schemas.presets"))
+
+    def must_not_run() -> list:
+        raise AssertionError("an oracle batch ran again after a planner-only change")
+
+    assert evaluation._cached_batch(tmp_path, oracle, must_not_run) == scores
+    assert evaluation._cached_batch(tmp_path, planner, lambda: scores[:0]) == []  # recomputed under the new code
+
+
 def test_the_tracking_plots_name_the_logs_a_copied_cache_came_without(tmp_path) -> None:
     from tasks.vla_evaluation import diagnosis_logs
 
