@@ -55,9 +55,12 @@ _PAPER_FORCES = tuple(f / 2 for f in range(1, 41))
 # CPU presets: DAgger from the privileged teacher. PPO fine-tuning stays available (``iterations``) but no preset
 # uses it: no committed command shows it helping at these sample budgets (smoke runs two iterations to test it).
 _FINE_TUNE_STD = 0.1
-# The CPU presets record their releases with the privileged teacher: `make factory` with the local FCT students as
+# The local preset records its release with the privileged teacher: `make factory` with the local FCT students as
 # recorders released 2 of 12 wipe and 0 of 12 shelf episodes after 3 attempts each (their closed-loop force error in
-# training was 6-8 N, the teacher's 0.7 N). The FCT students are still trained, evaluated and shipped in provenance.
+# training was 6-8 N, the teacher's 0.7 N). The bench students complete their tasks (Table I: 100 / 100 / 100 %), so
+# bench records with them, as the paper does: a planner trained on the states the deployed students produce scored
+# 73.3 % (C6) in closed loop where it scored 56.7 % trained on the teacher's (results/README.md), at yield
+# 0.98 / 1.00 / 1.00 (the teacher's 1.00 / 0.86 / 1.00).
 _SHELF_POSITIONS = tuple((dx, dy) for dx in (-0.02, 0.0, 0.02) for dy in (-0.03, 0.0, 0.03)) + ((0.03, 0.03),)
 
 # bench: DAgger alone (the best of 3 rounds by the evaluation protocol's success, then force error). With the
@@ -110,7 +113,7 @@ PRESETS: dict[str, Preset] = {
                       box_offsets_m=((0.0, 0.0), (0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02))),
     ), fct_training=_BENCH_TRAINING, fct_training_by_skill={"shelf_push": _BENCH_SHELF_TRAINING},
         rollouts=RolloutConfig(episodes=_BENCH_EPISODES, episodes_per_shard=5, simulations_per_batch=5,
-                               recorder="teacher"),
+                               recorder="FCT"),
         release=ReleaseConfig(name="g1-force-bench"),
         vla=VlaTrainingConfig(variants=tuple(VARIANTS), steps=_BENCH_VLA_STEPS)),
     "paper": Preset(name="paper", to_generation=_to(
