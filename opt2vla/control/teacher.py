@@ -65,6 +65,7 @@ class PrivilegedTeacher:
         self._sites = [model.site(s).id for s in ("left_palm", "right_palm")]
         self._dofs = [6 + ARM_JOINTS[side] for side in g1.HANDS]
         self._force_integral = np.zeros((num_envs, 2))
+        self._force_error = np.zeros((num_envs, 2))  # the last action's, for :meth:`follow`
         self._position_integral = np.zeros((num_envs, 2, 3))
         # what the last action's integral terms act through, for :meth:`follow`
         self._target = np.zeros((num_envs, len(g1.JOINT_NAMES)))
@@ -107,6 +108,7 @@ class PrivilegedTeacher:
                 self._integral_map[e, h] = g.position_integral_per_s * dls[:, :3]
                 if regulated[e, h]:
                     force_error = ref.contact_force_n[e, h] - palm_force[e, h]
+                    self._force_error[e, h] = force_error
                     limit = g.force_integral_limit_n / g.force_integral_per_s
                     self._force_integral[e, h] = np.clip(self._force_integral[e, h] + force_error * dt, -limit, limit)
                     push = g.force * force_error + g.force_integral_per_s * self._force_integral[e, h]
@@ -134,7 +136,14 @@ class PrivilegedTeacher:
         not be fit (arm action MSE 60x that on the teacher's states in a local pickup exploration; 3.5x with the
         carry). With it the label
         is the student's last action (which the student observes) plus the teacher's correction from the current
-        state: a function of what the student sees. The legs are not carried: their TO posture is the stance."""
+        state: a function of what the student sees. The legs are not carried: their TO posture is the stance.
+
+        The force integral takes over the executed push in full, its proportional part included (a bumpless
+        transfer that leaves the proportional term free): when it absorbed only the difference, the proportional
+        term cancelled between consecutive labels, and a label corrected a student pressing 8.8 N too hard by
+        0.7 N (15/s x 5 ms of the error), the size of the regression's own error; so the bench shelf student kept
+        its bias (``results/explorations/contact_force_estimate.py``). Now the correction is the force loop's
+        proportional gain plus one step's integral, 0.675 N per newton of force error."""
         g = self.gains
         force_limit = g.force_integral_limit_n / g.force_integral_per_s
         position_limit = g.position_integral_limit_m / g.position_integral_per_s
@@ -145,9 +154,13 @@ class PrivilegedTeacher:
                 delta = executed[e, joints] - self._target[e, joints]
                 if self._regulated[e, h]:
                     v = self._force_direction[e, h]
-                    before = self._force_integral[e, h]
-                    self._force_integral[e, h] = np.clip(before + delta @ v / (v @ v), -force_limit, force_limit)
-                    absorbed = (self._force_integral[e, h] - before) * v
+                    # the integral takes over the proportional term's push too, so that the next label corrects
+                    # the executed push by the whole force loop, not by one step's integral increment
+                    handover = np.clip(self._force_integral[e, h]
+                                       + g.force * self._force_error[e, h] / g.force_integral_per_s,
+                                       -force_limit, force_limit)
+                    self._force_integral[e, h] = np.clip(handover + delta @ v / (v @ v), -force_limit, force_limit)
+                    absorbed = (self._force_integral[e, h] - handover) * v
                 else:
                     shift = np.linalg.lstsq(self._integral_map[e, h], delta, rcond=None)[0]
                     before = self._position_integral[e, h].copy()

@@ -28,7 +28,9 @@ from schemas.control import ControlEnvConfig, Variant
 PUSHING_HAND = 1  # the right hand pushes the box against the right wall
 
 
-def main(store: str, library_prefix: str, controller_prefix: str, stride: int) -> None:
+def shelf_student_episodes(store: str, library_prefix: str, controller_prefix: str, stride: int):
+    """The stored shelf library, every ``stride``-th evaluation trajectory of it, an evaluation env replaying them
+    and the stored FCT student as an actor."""
     torch.set_num_threads(1)
     (library_path,) = Path(store, "artifacts", "to_generation").glob(f"{library_prefix}*/library.parquet")
     (policy_path,) = Path(store, "artifacts", "fct_training").glob(f"{controller_prefix}*/policy.pt")
@@ -36,7 +38,11 @@ def main(store: str, library_prefix: str, controller_prefix: str, stride: int) -
     index = evaluation_trajectories(library)[::stride]
     env = ForceTrackingEnv("shelf_push", library, Variant.FCT, len(index),
                            ControlEnvConfig(randomization=EVALUATION_RANDOMIZATION), seed=0, trajectories=index)
-    student = policy_actor(torch.jit.load(str(policy_path)))
+    return library, index, env, policy_actor(torch.jit.load(str(policy_path)))
+
+
+def main(store: str, library_prefix: str, controller_prefix: str, stride: int) -> None:
+    library, index, env, student = shelf_student_episodes(store, library_prefix, controller_prefix, stride)
     arm = ARM_JOINTS["right"]
     log: dict[str, list[np.ndarray]] = {"force": [], "gap": [], "window": [], "correction": []}
 

@@ -118,16 +118,21 @@ def test_dagger_labels_are_the_teachers_actions_on_the_students_own_states(libra
     assert labels.abs().mean() > 0.1  # the teacher asks for the reach the zero student never makes
 
 
-def _wiping_teacher_after(library: ReferenceLibrary, executed_deviation) -> tuple[np.ndarray, np.ndarray]:
-    """Drive one wipe env by its teacher until the right hand presses (force loop on, left hand free), then let a
+def _wiping_teacher_after(library: ReferenceLibrary, executed_deviation, pressing_steps: int = 0
+                          ) -> tuple[np.ndarray, ...]:
+    """Drive one wipe env by its teacher until the right hand presses (force loop on, left hand free) and
+    ``pressing_steps`` more, then let a
     copy of the teacher follow its own action and another copy its action plus ``executed_deviation(teacher)``;
-    returns (deviation, the second copy's next action minus the first's) at the same state."""
+    returns, at the same state, (deviation, the second copy's next action minus the first's, the first copy's next
+    action minus that of the teacher that did not follow, the pressing hand's set-point shift per newton)."""
     env = ForceTrackingEnv("wipe", library, Variant.FCT, 1, EVALUATION, seed=0, trajectories=np.array([0]))
     try:
         teacher = env.teacher
+        pressed = 0
         for _ in range(env.max_episode_length):
             action = env.teacher_action()
-            if teacher._regulated[0, 1]:
+            pressed += bool(teacher._regulated[0, 1])
+            if pressed > pressing_steps:
                 break
             env.step(torch.from_numpy(action).float())
         assert teacher._regulated[0, 1] and not teacher._regulated[0, 0]
@@ -136,11 +141,12 @@ def _wiping_teacher_after(library: ReferenceLibrary, executed_deviation) -> tupl
         target = teacher._target.copy()
         own.follow(target, np.array([0]))
         shifted.follow(target + deviation, np.array([0]))
-        np.testing.assert_array_equal(own._force_integral, teacher._force_integral)
         qpos = env.sim.qpos()
         reference = env.library.sample(env._trajectory, env._t + CONTROL_DT_S)
         inputs = (qpos[:, :N_ROBOT_QPOS], env._palm_force, reference, qpos[:, N_ROBOT_QPOS:])
-        return deviation, shifted.action(*inputs) - own.action(*inputs)
+        own_next = own.action(*inputs)
+        per_newton = own._force_direction[0, 1] / own.gains.force_integral_per_s
+        return deviation, shifted.action(*inputs) - own_next, own_next - teacher.action(*inputs), per_newton
     finally:
         env.close()
 
@@ -148,7 +154,7 @@ def _wiping_teacher_after(library: ReferenceLibrary, executed_deviation) -> tupl
 def test_the_teachers_integrators_follow_an_executed_deviation(wipe_library):
     """Back-calculation: executing the teacher's action plus a deviation along what an integral acts through (the
     pressing hand's force direction, the free hand's palm-position integral) makes the teacher's next action, at
-    the same state, continue from the executed one; executing its own action changes nothing."""
+    the same state, continue from the executed one (compared with a copy that followed its own action)."""
     def along_the_integrals(teacher) -> np.ndarray:
         deviation = np.zeros((1, 29))
         direction = teacher._force_direction[0, 1]
@@ -156,8 +162,26 @@ def test_the_teachers_integrators_follow_an_executed_deviation(wipe_library):
         deviation[0, ARM_JOINTS["left"]] = teacher._integral_map[0, 0] @ np.array([0.002, -0.001, 0.001])
         return deviation
 
-    deviation, shift = _wiping_teacher_after(wipe_library, along_the_integrals)
+    deviation, shift, *_ = _wiping_teacher_after(wipe_library, along_the_integrals)
     np.testing.assert_allclose(shift, deviation, atol=1e-9)
+
+
+def test_a_followed_label_corrects_by_the_force_loops_proportional_term(wipe_library):
+    """Following its own action, the teacher's force integral takes over the proportional term's push: its next
+    label at the same state presses by ``force`` x the last force error more than the teacher that did not follow
+    (whose proportional term is recomputed from scratch), so a label corrects a student's executed push by the
+    whole force loop, not by one step's integral increment; the free hand's label is unchanged."""
+    captured = {}
+
+    def nothing(teacher) -> np.ndarray:
+        captured["error"] = teacher._force_error[0, 1]
+        return np.zeros((1, 29))
+
+    _, _, handover, per_newton = _wiping_teacher_after(wipe_library, nothing, pressing_steps=200)
+    assert abs(captured["error"]) > 0.05  # the pressing hand is off its target force
+    np.testing.assert_allclose(handover[0, ARM_JOINTS["right"]], TeacherGains().force * captured["error"] * per_newton,
+                               rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(handover[0, ARM_JOINTS["left"]], 0.0, atol=1e-12)
 
 
 def test_the_teacher_carries_an_arm_posture_no_integral_absorbs_and_not_the_legs(wipe_library):
@@ -172,7 +196,7 @@ def test_the_teacher_carries_an_arm_posture_no_integral_absorbs_and_not_the_legs
         deviation[0, 0] = 0.05  # left hip pitch
         return deviation
 
-    deviation, shift = _wiping_teacher_after(wipe_library, about_the_palm_task)
+    deviation, shift, *_ = _wiping_teacher_after(wipe_library, about_the_palm_task)
     fade = np.exp(-CONTROL_DT_S / TeacherGains().carry_time_constant_s)
     np.testing.assert_allclose(shift[0, ARM_JOINTS["left"]], fade * deviation[0, ARM_JOINTS["left"]], atol=1e-9)
     assert abs(shift[0, 0]) < 1e-12
