@@ -5,6 +5,8 @@ import subprocess
 import sys
 import urllib.request
 
+import pytest
+
 from storage import list_artifacts, open_store
 from storage.releases import list_releases
 from tests.flows.served import Served, serve, wait_for
@@ -26,6 +28,9 @@ def _artifact_digests(store) -> set[str]:
             for m in list_artifacts(store, stage)}
 
 
+# Its phases carry their own bounds (two server starts of 180 s, the API's run 700 s, the schedule 60 + 240 s): the
+# suite's 600 s per test cut it short in a CI run (here: 307 s alone, 563 s beside one training job).
+@pytest.mark.timeout(1500)
 def test_served_factory_runs_from_the_api_then_on_its_schedule_as_a_cache_hit(tmp_path):
     store_path = tmp_path / "store"
     with serve(tmp_path, "smoke", store_path, server_settings=FAST_SCHEDULER) as served:

@@ -153,6 +153,9 @@ def factory_from_form(browser, ui, tmp_path_factory) -> tuple[Path, str]:
     return store, text
 
 
+# Its setup serves the deployments (up to 180 s) and runs a whole smoke factory from the form (RUN_TIMEOUT_S): 480 s
+# of setup in a loaded run of the suite, too close to its 600 s per test.
+@pytest.mark.timeout(1200)
 def test_factory_started_from_the_deployment_form_completes_and_shows_its_summary(factory_from_form):
     store, text = factory_from_form
     assert "Released g1-force-smoke@v1" in text and "6 episodes" in text
