@@ -57,10 +57,11 @@ _PAPER_FORCES = tuple(f / 2 for f in range(1, 41))
 _FINE_TUNE_STD = 0.1
 # The local preset records its release with the privileged teacher: `make factory` with the local FCT students as
 # recorders released 2 of 12 wipe and 0 of 12 shelf episodes after 3 attempts each (their closed-loop force error in
-# training was 6-8 N, the teacher's 0.7 N). The bench students complete their tasks (Table I: 100 / 100 / 100 %), so
+# training was 6-8 N, the teacher's 0.7 N). The bench students complete their tasks (Table I: 94 / 90 / 93 %), so
 # bench records with them, as the paper does: a planner trained on the states the deployed students produce scored
 # 73.3 % (C6) in closed loop where it scored 56.7 % trained on the teacher's (results/README.md), at yield
-# 0.98 / 1.00 / 1.00 (the teacher's 1.00 / 0.86 / 1.00).
+# 0.98 / 1.00 / 1.00 (the teacher's 1.00 / 0.86 / 1.00); both with the previous students (release v4). The current
+# students recorded v5 at yield 1.00 / 0.94 / 0.95 (shelf: 2 falls in 64 attempts).
 _SHELF_POSITIONS = tuple((dx, dy) for dx in (-0.02, 0.0, 0.02) for dy in (-0.03, 0.0, 0.03)) + ((0.03, 0.03),)
 
 # bench: DAgger alone (the best of 3 rounds by the evaluation protocol's success, then force error). With the
