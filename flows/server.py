@@ -13,6 +13,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import urllib.error
 import urllib.request
@@ -58,26 +59,45 @@ def prefect_server(home: Path, port: int | None = None, host: str = "127.0.0.1")
         return
     port = port or free_port()
     url = f"http://{host}:{port}/api"
-    log = (home / "server.log").open("ab")
-    server = subprocess.Popen(
-        [str(Path(sys.executable).parent / "prefect"), "server", "start", "--host", host, "--port", str(port)],
-        stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "PREFECT_UI_API_URL": url},
-        start_new_session=True,
-    )
+    with _terminated_as_exit(), (home / "server.log").open("ab") as log:
+        server = subprocess.Popen(
+            [str(Path(sys.executable).parent / "prefect"), "server", "start", "--host", host, "--port", str(port)],
+            stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "PREFECT_UI_API_URL": url},
+            start_new_session=True,
+        )
+        try:
+            deadline = time.monotonic() + STARTUP_TIMEOUT_S
+            while not _healthy(url):
+                if server.poll() is not None or time.monotonic() > deadline:
+                    raise RuntimeError(f"the Prefect server did not start on {host}:{port}; see {home / 'server.log'}")
+                time.sleep(0.5)
+            os.environ["PREFECT_API_URL"] = url  # for worker processes
+            with _settings(url):  # for this process, where Prefect may have read its settings already
+                yield url
+        finally:
+            _drain_logs()
+            os.environ.pop("PREFECT_API_URL", None)
+            _stop(server)
+
+
+@contextlib.contextmanager
+def _terminated_as_exit() -> Iterator[None]:
+    """While the server runs, SIGTERM raises SystemExit in the main thread, so that a terminated command (`opt2vla
+    serve` stopped by a supervisor, a stage killed by its user) stops the server it started: by default SIGTERM
+    ends Python without unwinding, and the server, in a session of its own, ran on. (Prefect's runner replaces
+    this handler with its own graceful stop once it has started, which also unwinds to here.)"""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _exit)
     try:
-        deadline = time.monotonic() + STARTUP_TIMEOUT_S
-        while not _healthy(url):
-            if server.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"the Prefect server did not start on {host}:{port}; see {home / 'server.log'}")
-            time.sleep(0.5)
-        os.environ["PREFECT_API_URL"] = url  # for worker processes
-        with _settings(url):  # for this process, where Prefect may have read its settings already
-            yield url
+        yield
     finally:
-        _drain_logs()
-        os.environ.pop("PREFECT_API_URL", None)
-        _stop(server)
-        log.close()
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _exit(signum: int, _frame: object) -> None:
+    raise SystemExit(128 + signum)
 
 
 @contextlib.contextmanager
@@ -97,8 +117,10 @@ def _drain_logs() -> None:
 
 
 def _stop(server: subprocess.Popen) -> None:
-    """Stop the server and the workers it started (its own process group)."""
-    for sig, wait_s in ((signal.SIGINT, 10), (signal.SIGTERM, 5), (signal.SIGKILL, 5)):
+    """Stop the server and the workers it started (its own process group). SIGTERM first: a server started from a
+    process that ignores SIGINT (any background job of a non-interactive shell: CI, ``make test &``, ``nohup``)
+    inherits that, and SIGINT then only cost 10 s, enough for ``opt2vla serve``'s own stop to be cut short."""
+    for sig, wait_s in ((signal.SIGTERM, 10), (signal.SIGKILL, 5)):
         with contextlib.suppress(ProcessLookupError):
             os.killpg(server.pid, sig)
         try:

@@ -72,8 +72,21 @@ def serve(tmp_path: Path, preset: str, store: Path, schedule: str = "off",
         wait_for(all_served, 180, "the deployments to be served")
         yield served
     finally:
-        os.killpg(process.pid, signal.SIGINT)
+        # SIGTERM, not SIGINT: a process started in the background by a non-interactive shell (CI, `make test &`)
+        # ignores SIGINT, so serve lived on to the SIGKILL below and left its Prefect server (a session of its own)
+        # running, and scheduling, for the rest of the suite
+        os.killpg(process.pid, signal.SIGTERM)
         try:
-            process.wait(timeout=30)
+            process.wait(timeout=60)
         except subprocess.TimeoutExpired:
             os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    wait_for(lambda: not _answers(served), 30, "the served Prefect server to stop with `opt2vla serve`")
+
+
+def _answers(served: Served) -> bool:
+    try:
+        served.get("health")
+        return True
+    except OSError:
+        return False
