@@ -36,7 +36,8 @@ def vla_training(params: VlaTrainingParams = DEFAULT_VLA_PARAMS) -> dict[str, Ar
     for name in variants:
         variant_spec(name)
     release = resolve_release(open_store(params.store), params.release or preset.release.name)
-    features = compute_release_features(release, preset.vla.model, params.store, preset.seed)
+    features = compute_release_features(release, preset.vla.model, params.store, preset.seed,
+                                        preset.vla.torch_threads)
     refs = {"features": features}
     for variant in variants:
         refs[variant] = train_vla(variant, preset.vla, release, features, params.store)

@@ -80,6 +80,8 @@ class VlaTrainingConfig(BaseModel):
     validation_fraction: float = Field(0.15, ge=0, lt=1, description="episodes held out (seeded split)")
     eval_every: int = Field(50, ge=1, description="steps between validation passes")
     seed: int = 0
+    torch_threads: int = Field(2, ge=1, description="torch threads of the features step and of each training (they "
+                               "run one at a time and use both cores)")
     model: VlaModelConfig = VlaModelConfig()
 
     @field_validator("variants")

@@ -11,6 +11,7 @@ from prefect import task
 
 from opt2vla.provenance import VLA_FEATURES_PACKAGES, VLA_TRAINING_PACKAGES
 from opt2vla.vla.features import decode_frames, load_features
+from opt2vla.vla.threads import torch_threads
 from schemas.artifacts import ArtifactRef
 from schemas.vla import VlaModelConfig, VlaTrainingConfig, variant_spec
 from storage import fetch_artifact, open_store
@@ -46,9 +47,10 @@ def _pull(release: dict, store_url: str, dest: Path) -> Path:
 
 
 @task(name="vla-features", task_run_name="features {release[name]}@{release[version]}")
-def compute_release_features(release: dict, model: VlaModelConfig, store_url: str, seed: int) -> ArtifactRef:
-    """Every frame's vision tokens and every prompt's text tokens of a release (computed once; a cache hit when
-    the release and the feature settings are unchanged)."""
+def compute_release_features(release: dict, model: VlaModelConfig, store_url: str, seed: int,
+                             threads: int) -> ArtifactRef:
+    """Every frame's vision tokens and every prompt's text tokens of a release (computed once, with ``threads``
+    torch threads; a cache hit when the release and the feature settings are unchanged)."""
     from opt2vla.vla.features import compute_features
 
     artifact = features_artifact(release, model)
@@ -57,7 +59,8 @@ def compute_release_features(release: dict, model: VlaModelConfig, store_url: st
         return found
     with tempfile.TemporaryDirectory(prefix="vla_features_") as tmp:
         root = _pull(release, store_url, Path(tmp) / "release")
-        out = compute_features(root / "lerobot", Path(tmp) / "features", model)
+        with torch_threads(threads):
+            out = compute_features(root / "lerobot", Path(tmp) / "features", model)
         with artifact.writer(store_url, seed) as writer:
             for path in sorted(out.iterdir()):
                 writer.add_file(path.name, path)
@@ -83,9 +86,10 @@ def train_vla(variant: str, config: VlaTrainingConfig, release: dict, features: 
     with tempfile.TemporaryDirectory(prefix="vla_training_") as tmp:
         root = _pull(release, store_url, Path(tmp) / "release")
         cached = load_features(fetch_artifact(store, FEATURES_STAGE, features.digest, Path(tmp) / "features"))
-        frames = decode_frames(root / "lerobot", config.model.image_size) if variant_spec(variant).train_backbone \
-            else None
-        trained = train_variant(load_release_table(root), cached, variant, config, frames)
+        with torch_threads(config.torch_threads):
+            frames = decode_frames(root / "lerobot", config.model.image_size) \
+                if variant_spec(variant).train_backbone else None
+            trained = train_variant(load_release_table(root), cached, variant, config, frames)
         out = save_trained(trained, variant, Path(tmp) / "out")
         with artifact.writer(store_url, config.seed) as writer:
             for path in sorted(p for p in out.rglob("*") if p.is_file()):

@@ -94,9 +94,10 @@ def bench_vla(
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
 ) -> None:
-    """VLA planner on 2 threads: latency of one 16-step chunk at batch 1 from a raw image (p50/p95 ms; target
-    p95 <= 50 ms of the 200 ms at 5 Hz), and training samples/s with cached features vs decoding the video and
-    running the encoders each step (target >= 5x). The release's features are computed first if not cached."""
+    """VLA planner on the preset's torch threads (2): latency of one 16-step chunk at batch 1 from a raw image
+    (p50/p95 ms; target p95 <= 50 ms of the 200 ms at 5 Hz), and training samples/s with cached features vs decoding
+    the video and running the encoders each step (target >= 5x), and vs the cached path on one thread
+    (``threads_ratio``). The release's features are computed first if not cached."""
     from opt2vla.vla.benchmark import bench_latency, bench_training
     from opt2vla.vla.features import load_features
     from opt2vla.vla.samples import load_release_table
@@ -113,14 +114,15 @@ def bench_vla(
     with tempfile.TemporaryDirectory(prefix="bench_vla_") as tmp:
         root = Path(tmp) / "release"
         pull_release(opened, record, root, ["lerobot"])
-        ref = compute_release_features.fn(record, config.model, opened.url, 0)
+        ref = compute_release_features.fn(record, config.model, opened.url, 0, config.torch_threads)
         features = load_features(fetch_artifact(opened, FEATURES_STAGE, ref.digest, Path(tmp) / "features"))
         table = load_release_table(root)
         result = {"preset": preset, "release": f"{record['name']}@{record['version']}",
-                  "latency": bench_latency(table, config, variant, repeats),
+                  "latency": bench_latency(table, config, variant, repeats, config.torch_threads),
                   "training": bench_training(root / "lerobot", table, features, config, variant, steps)}
     result |= {"p95_ms": result["latency"]["p95_ms"],
-               "cached_vs_decoded_ratio": result["training"]["cached_vs_decoded_ratio"]}
+               "cached_vs_decoded_ratio": result["training"]["cached_vs_decoded_ratio"],
+               "threads_ratio": result["training"]["threads_ratio"]}
     print_result(result, as_json, "VLA planner")
 
 

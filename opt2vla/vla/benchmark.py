@@ -29,6 +29,7 @@ from opt2vla.vla.samples import (
     history_deltas,
     make_batch,
 )
+from opt2vla.vla.threads import torch_threads
 from opt2vla.vla.training import policy_config
 from schemas.dataset import CAMERA_KEY, DATASET_FPS
 from schemas.vla import CHUNK, VlaTrainingConfig
@@ -112,8 +113,10 @@ class _LeRobotLoaderBatches:
 
 
 def bench_training(root, table: ReleaseTable, features: ReleaseFeatures, config: VlaTrainingConfig,
-                   variant: str = "C7", steps: int = 10, threads: int = 2) -> dict:
-    torch.set_num_threads(threads)
+                   variant: str = "C7", steps: int = 10) -> dict:
+    """The three paths on the training's ``torch_threads``; the cached path also on one thread (what the training
+    ran on before it set its threads: ``threads_ratio``)."""
+    torch.set_num_threads(config.torch_threads)
     torch.manual_seed(0)
     policy = Opt2VlaPolicy(policy_config(variant, table, config), stats=table.stats).train()
     optimizer = policy.config.get_optimizer_preset().build(policy.get_optim_params())
@@ -132,9 +135,12 @@ def bench_training(root, table: ReleaseTable, features: ReleaseFeatures, config:
         return steps * config.batch_size / (time.perf_counter() - start)
 
     cached = samples_per_s(lambda rows, spec: make_batch(table, features, rows, spec))
+    with torch_threads(1):
+        cached_one_thread = samples_per_s(lambda rows, spec: make_batch(table, features, rows, spec))
     decoded = samples_per_s(decoding)
     loader = samples_per_s(_LeRobotLoaderBatches(root, table, features, config, policy.spec))
-    return {"variant": variant, "batch_size": config.batch_size, "steps": steps, "threads": threads,
-            "cached_samples_per_s": cached, "lerobot_loader_samples_per_s": loader,
+    return {"variant": variant, "batch_size": config.batch_size, "steps": steps, "threads": config.torch_threads,
+            "cached_samples_per_s": cached, "cached_one_thread_samples_per_s": cached_one_thread,
+            "threads_ratio": cached / cached_one_thread, "lerobot_loader_samples_per_s": loader,
             "own_decoder_samples_per_s": decoded, "cached_vs_decoded_ratio": cached / loader,
             "cached_vs_own_decoder_ratio": cached / decoded}

@@ -56,7 +56,7 @@ class TextEncoder(nn.Module):
         self.max_tokens = max_tokens
 
     def forward(self, prompts: list[str]) -> torch.Tensor:
-        features = self.model.tokenize(prompts)
+        features = self.model.preprocess(prompts)
         out = self.model[0](features)  # the transformer module: per-token embeddings
         tokens = out["token_embeddings"] * features["attention_mask"].unsqueeze(-1)
         padded = tokens.new_zeros((len(prompts), self.max_tokens, TEXT_DIM))
