@@ -83,8 +83,8 @@ _BENCH_SHELF_TRAINING = _BENCH_TRAINING.model_copy(update={"num_envs": 256})
 # recorded before.
 _BENCH_EPISODES = 60
 
-# VLA steps (batch 32, one core, cached features). local: C0 and C7, ~4 min each beside ~3.4 min of features in
-# `make factory` (its log, next to test runs); bench: all nine variants; paper: the paper's 40 000-step checkpoint.
+# VLA steps (batch 32, two torch threads, cached features). local: C0 and C7 after the release's features in
+# `make factory`; bench: all nine variants; paper: the paper's 40 000-step checkpoint.
 _LOCAL_VLA_STEPS = 1000
 _BENCH_VLA_STEPS = 3000
 
