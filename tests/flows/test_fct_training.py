@@ -5,7 +5,16 @@ import json
 import numpy as np
 import pytest
 
+from opt2vla import progress
 from storage import list_artifacts, open_store, verify_artifact
+
+
+class StepLines(progress.Listener):
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+
+    def step(self, line: str) -> None:
+        self.lines.append(line)
 
 
 def test_fct_training_trains_exports_and_caches(prefect_api, tmp_path):
@@ -14,15 +23,20 @@ def test_fct_training_trains_exports_and_caches(prefect_api, tmp_path):
 
     store = str(tmp_path / "store")
     params = FctTrainingParams(preset="smoke", skills=["box_pickup"], variants=[Variant.MO], store=store)
-    first = fct_training(params)
+    with progress.listening(StepLines()) as lines:
+        first = fct_training(params)
+    # a training is announced with the hint that a committed controller is seeded, not trained again
+    assert any("training it" in line and "make seed-store PRESET=smoke" in line for line in lines.lines)
     ref = first["box_pickup/MO"]
     (manifest,) = list_artifacts(open_store(store), "fct_training")
     assert {"checkpoint.pt", "policy.pt", "policy.onnx", "training_curves.png", "curves.json"} <= set(manifest["files"])
     to_digest = list_artifacts(open_store(store), "to_generation")[0]["digest"]
     assert manifest["upstream"] == {"to_generation": to_digest}
     assert verify_artifact(open_store(store), "fct_training", ref.digest) == []
-    again = fct_training(params)
+    with progress.listening(StepLines()) as lines:
+        again = fct_training(params)
     assert again == first
+    assert not any("training it" in line for line in lines.lines)
     # the ONNX export stands alone (weights embedded) and agrees with the TorchScript one
     import onnx
     import torch
