@@ -44,8 +44,9 @@ def fct_training(params: FctTrainingParams = DEFAULT_FCT_PARAMS) -> dict[str, Ar
             key = f"{skill}/{Variant(variant).value}"
             ref = existing_controller(skill, variant, preset.fct_settings(skill), libraries[skill], params.store)
             if ref is None:
-                progress.step(f"{key}: no stored controller of this config, training it; a committed one of the preset "
-                              f"goes into the store first with `make seed-store PRESET={params.preset}`")
+                progress.step(f"{key}: no stored controller of this config, training it (controllers committed "
+                              f"under results/controllers/{params.preset}/ are stored by "
+                              f"`make seed-store PRESET={params.preset}`)")
                 ref = train_fct_controller(skill, variant, preset.fct_settings(skill), libraries[skill], params.store,
                                            preset.seed)
             controllers[key] = ref
