@@ -29,3 +29,19 @@ def test_a_bar_never_passes_its_total():
     bar = progress.bar("b", "b", 2)
     bar.advance(5)
     assert bar.done == 2
+
+
+def test_the_console_of_work_outside_a_flow_shows_each_step_once(capsys):
+    from io import StringIO
+
+    from rich.console import Console
+
+    from opt2vla.cli.progress import ConsoleProgress
+
+    screen = StringIO()
+    with ConsoleProgress(Console(file=screen, width=80), show_steps=False):
+        progress.step("row: done")
+    with ConsoleProgress(Console(file=screen, width=80)):  # in a flow, the print goes to the run log instead
+        progress.step("flow step")
+    printed = capsys.readouterr().out + screen.getvalue()
+    assert printed.count("row: done") == 1 and printed.count("flow step") == 2

@@ -28,6 +28,7 @@ from opt2vla.cli.common import (
     console,
     eval_app,
 )
+from opt2vla.cli.progress import ConsoleProgress
 from schemas.errors import ConfigError
 from storage.paths import check_writable
 
@@ -57,8 +58,9 @@ def eval_forces(
     out_dir = check_writable(out or Path("results") / f"eval-{preset}", folder=True, what="the output folder")
     skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url)
     command = "opt2vla " + " ".join(sys.argv[1:])
-    evaluate_preset(preset, url, skills, variants, out_dir, seed=seed, command=command,
-                    training_randomization=training_randomization)
+    with ConsoleProgress(console, show_steps=False):
+        evaluate_preset(preset, url, skills, variants, out_dir, seed=seed, command=command,
+                        training_randomization=training_randomization)
     print((out_dir / "force_tracking.md").read_text())
     console.print(f"written to {out_dir}/: force_tracking.json, force_tracking.md, figures, provenance.json")
 
@@ -109,8 +111,9 @@ def eval_vla(
         raise ConfigError("--oracles-only evaluates no planner: leave out --variant and --release")
     out_dir, url = checked_vla_inputs(variant, out, store, s3_endpoint_url)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    evaluate_vla(preset, url, release, variant, out_dir, "opt2vla " + " ".join(sys.argv[1:]), scenes=scenes,
-                 mcap=mcap, oracles_only=oracles_only)
+    with ConsoleProgress(console, show_steps=False):
+        evaluate_vla(preset, url, release, variant, out_dir, "opt2vla " + " ".join(sys.argv[1:]), scenes=scenes,
+                     mcap=mcap, oracles_only=oracles_only)
     print((out_dir / "closed_loop.md").read_text())
     console.print(f"written to {out_dir}/: closed_loop.json, closed_loop_tracking.json, closed_loop.md, "
                   "closed_loop_episodes.json, closed_loop_failures.json/.png, closed_loop_heatmaps.png, "

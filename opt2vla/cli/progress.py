@@ -12,9 +12,11 @@ from opt2vla import progress
 
 
 class ConsoleProgress(progress.Listener):
-    """One rich bar per reported bar (removed when it completes, its step line says the rest)."""
+    """One rich bar per reported bar (removed when it completes, its step line says the rest). ``show_steps=False``
+    for work run outside a flow: there a step's own ``print`` reaches the console already (above the bars)."""
 
-    def __init__(self, console: Console) -> None:
+    def __init__(self, console: Console, show_steps: bool = True) -> None:
+        self.show_steps = show_steps
         self.bars = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                              TimeElapsedColumn(), console=console, transient=True)
         self._tasks: dict[progress.Bar, TaskID] = {}
@@ -27,7 +29,8 @@ class ConsoleProgress(progress.Listener):
             self.bars.remove_task(self._tasks.pop(bar))
 
     def step(self, line: str) -> None:
-        self.bars.console.print(escape(line), highlight=False)
+        if self.show_steps:
+            self.bars.console.print(escape(line), highlight=False)
 
     def __enter__(self) -> ConsoleProgress:
         self._listening = progress.listening(self)

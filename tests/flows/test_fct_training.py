@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from opt2vla import progress
+from schemas.errors import ConfigError
 from storage import list_artifacts, open_store, verify_artifact
 
 
@@ -55,7 +56,14 @@ def test_fct_training_trains_exports_and_caches(prefect_api, tmp_path):
     # and the evaluation reads the stored controller: Table I, figures and provenance
     from tasks.force_evaluation import evaluate_preset
 
-    table = evaluate_preset("smoke", store, ["box_pickup"], [Variant.MO], tmp_path / "eval", command="test")
+    with progress.listening(StepLines()) as lines:
+        table = evaluate_preset("smoke", store, ["box_pickup"], [Variant.MO], tmp_path / "eval", command="test")
+    assert [line.split(":")[0] for line in lines.lines] == ["box_pickup replay", "box_pickup teacher", "box_pickup MO"]
+    # a controller that is not trained fails the evaluation before its first row, naming the command that trains it
+    with progress.listening(StepLines()) as lines, pytest.raises(ConfigError, match=(
+            "box_pickup FC controller .*opt2vla stage fct --skill box_pickup --variant FC --preset smoke")):
+        evaluate_preset("smoke", store, ["box_pickup"], [Variant.MO, Variant.FC], tmp_path / "eval_fc")
+    assert lines.lines == [] and not (tmp_path / "eval_fc").exists()
     row = table["box_pickup"]["MO"]
     assert row["5"]["episodes"] == 1 and row["15"]["episodes"] == 1 and row["10"]["episodes"] == 0
     assert row["avg"]["episodes"] == 2
