@@ -6,7 +6,6 @@ import json
 import tempfile
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from opt2vla import progress
@@ -49,10 +48,9 @@ def _stored_inputs(preset_name: str, store_url: str, skills: list[str], variants
 
 
 def _row_line(skill: str, result: dict) -> str:
-    records = result["records"]
     mae = "n/a" if result["mae_n"] is None else f"{result['mae_n']:.1f} ± {result['std_n']:.1f} N"
-    return (f"{skill} {result['controller']}: force MAE {mae}, success {np.mean([r['success'] for r in records]):.0%}"
-            f", falls {np.mean([r['fell'] for r in records]):.0%} ({len(records)} episodes, every force level)")
+    return (f"{skill} {result['controller']}: force MAE {mae}, success {result['success_rate']:.0%}, falls "
+            f"{result['fall_rate']:.0%} ({len(result['records'])} episodes, every force level)")
 
 
 def evaluate_preset(preset_name: str, store_url: str, skills: list[str], variants: list[Variant], out_dir: Path,
