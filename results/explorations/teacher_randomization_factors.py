@@ -7,7 +7,8 @@ success and falls per row. Answers why bench shelf under `--training-randomizati
         shelf_push 1 10
 
 Arguments: the store, the preset whose library is used (its TO stage must have run), the skill, the lowest and
-highest force level (N) of the trajectories to run."""
+highest force level (N) of the trajectories to run. Seed 0 (the evaluation's); the reset and randomization draws
+depend on the batch, which holds exactly these trajectories, so they differ from `opt2vla eval forces`' draws."""
 
 import sys
 
@@ -28,7 +29,6 @@ FACTOR_GROUPS: dict[str, tuple[str, ...]] = {
     "motor strength and PD gains": ("motor_strength", "pd_gain_factor"),
     "gravity": ("gravity_factor",),
     "table height": ("table_height_offset_m",),
-    "all (training randomization)": tuple(Randomization.model_fields),
 }
 
 
@@ -38,6 +38,7 @@ def main(store: str, preset: str, skill: str, low_n: float, high_n: float) -> No
     rows = {"none (reset noise only)": EVALUATION_RANDOMIZATION}
     rows |= {name: EVALUATION_RANDOMIZATION.model_copy(update={f: getattr(TRAINING, f) for f in fields})
              for name, fields in FACTOR_GROUPS.items()}
+    rows["all (training randomization)"] = TRAINING
     for name, randomization in rows.items():
         result = evaluate_force_tracking(skill, Variant.FCT, library, teacher_actor, controller="teacher",
                                          targets=levels, randomization=randomization)
