@@ -16,9 +16,12 @@ Every feedback term is bounded (the palm error per step, both integrals' contrib
 label the student's states, and far off the reference an unbounded integral asked for hundreds of newtons, labels
 no student could fit.
 
-The phase logic a skill needs is in when the force loop acts (:func:`force_regulated`): wherever the reference holds
-the hand in contact, except that a shelf push regulates force only once the box touches the wall (before that the
-hand tracks the push along the normal too).
+The phase logic a skill needs is in when the force loop acts (:func:`contact_phases`): wherever the reference holds
+the hand in contact, except that a shelf push regulates force only once the box touches the wall. Before that the
+hand tracks the push along the normal too, and once it touches the object it keeps advancing along the push
+(a guarded move, ``push_lead_m`` beyond the palm) until the force loop may engage: a push whose commanded end
+stops short of the wall (the command offsets of the training randomization, 2 cm) otherwise left the box short
+(at 1-10 N, 54 % success where the offset was short, 87 % where it was long; ``results/README.md``).
 """
 
 from __future__ import annotations
@@ -50,6 +53,8 @@ class TeacherGains:
     force_integral_per_s: float = 15.0
     force_integral_limit_n: float = 25.0  # the most force the integral term adds (anti-windup)
     carry_time_constant_s: float = 0.2  # how fast an executed arm deviation no integral absorbs fades (follow)
+    push_lead_m: float = 0.02  # a touching push keeps its target this far ahead until the force loop may engage
+    touch_force_n: float = 1.0  # a palm force above this in a contact phase: the hand touches the object
 
 
 class PrivilegedTeacher:
@@ -70,6 +75,7 @@ class PrivilegedTeacher:
         # what the last action's integral terms act through, for :meth:`follow`
         self._target = np.zeros((num_envs, len(g1.JOINT_NAMES)))
         self._regulated = np.zeros((num_envs, 2), dtype=bool)
+        self._touched = np.zeros((num_envs, 2), dtype=bool)  # the palm touched the object in this contact phase
         self._force_direction = np.zeros((num_envs, 2, len(ARM_JOINTS["left"])))
         self._integral_map = np.zeros((num_envs, 2, len(ARM_JOINTS["left"]), 3))
         self._carry = np.zeros((num_envs, len(g1.JOINT_NAMES)))  # executed arm deviations, see :meth:`follow`
@@ -78,14 +84,18 @@ class PrivilegedTeacher:
         self._force_integral[ids] = 0.0
         self._position_integral[ids] = 0.0
         self._carry[ids] = 0.0
+        self._touched[ids] = False
 
     def action(self, robot_qpos: np.ndarray, palm_force: np.ndarray, ref, object_qpos: np.ndarray) -> np.ndarray:
         """Joint-position targets (N, 29) for the next control period. ``robot_qpos`` (N, 36) measured,
         ``palm_force`` (N, 2) measured, ``ref`` the reference sample at the end of the period, ``object_qpos``
         (N, k) the scene's free bodies."""
         target = ref.joint_pos + (ref.joint_torque / self.kp if self.torque_feedforward else 0.0) + self._carry
-        regulated = force_regulated(self.skill, ref.hand_in_contact, object_qpos) & self.force_loop
         g, dt = self.gains, CONTROL_DT_S
+        regulated, before_engagement = contact_phases(self.skill, ref.hand_in_contact, object_qpos)
+        regulated &= self.force_loop
+        self._touched = ref.hand_in_contact & (self._touched | (palm_force > g.touch_force_n))
+        leading = before_engagement & self._touched
         for e in range(self.num_envs):
             ref_rot = self._site_frames(np.concatenate([ref.base_pos[e], ref.base_quat[e], ref.joint_pos[e]]))[1]
             (pos, rot), jacobians = self._site_frames(robot_qpos[e]), self._jacobians()
@@ -95,6 +105,8 @@ class PrivilegedTeacher:
                 normal = None if face is None else np.asarray(face.normal)
                 if regulated[e, h]:
                     error = error - (error @ normal) * normal
+                elif leading[e, h]:
+                    error = error - max(g.push_lead_m + error @ normal, 0.0) * normal  # >= the lead along -normal
                 rot_error = 0.5 * np.cross(rot[h].T, ref_rot[h].T).sum(axis=0)
                 if face is not None and ref.hand_in_contact[e, h]:
                     # lie flat on the surface (a full contact patch resists the object's pivoting); the rotation
@@ -204,10 +216,13 @@ def _clip_norm(vector: np.ndarray, limit: float) -> np.ndarray:
     return vector if norm <= limit else vector * (limit / norm)
 
 
-def force_regulated(skill: str, hand_in_contact: np.ndarray, object_qpos: np.ndarray) -> np.ndarray:
-    """(N, 2) where the force loop acts: the reference's contact phases of the skill's contact hands, where the
-    skill engages it (a shelf push only once the box touches the right wall)."""
+def contact_phases(skill: str, hand_in_contact: np.ndarray, object_qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two (N, 2) masks over the reference's contact phases of the skill's contact hands: where the force loop
+    acts (where the skill engages it: a shelf push only once the box touches the right wall), and where it does not
+    act yet (the push that brings the box there)."""
     sk = get_skill(skill)
     contact_hands = np.zeros(2, dtype=bool)
     contact_hands[list(sk.contact_faces)] = True
-    return np.asarray(hand_in_contact, dtype=bool) & contact_hands & sk.force_loop_engaged(object_qpos)[:, None]
+    in_contact = np.asarray(hand_in_contact, dtype=bool) & contact_hands
+    engaged = sk.force_loop_engaged(object_qpos)[:, None]
+    return in_contact & engaged, in_contact & ~engaged

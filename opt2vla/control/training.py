@@ -82,18 +82,15 @@ def imitate_teacher(runner: OnPolicyRunner, env: ForceTrackingEnv, settings: PPO
     Returns, per round, the mean squared action error, the task success and the force error (N) of the score."""
     actor = runner.alg.actor
     optimizer = torch.optim.Adam(actor.mlp.parameters(), lr=settings.imitation_learning_rate)
-    observations: list[TensorDict] = []
-    targets: list[torch.Tensor] = []
+    aggregate = DaggerData(settings.imitation_rounds * env.max_episode_length * env.num_envs, actor.obs_groups)
     curves: dict[str, list[float]] = {key: [] for key in IMITATION_CURVES}
     best: tuple[float, float] | None = None
     best_state: dict | None = None
     for round_ in range(settings.imitation_rounds):
         actor.eval()
-        visited, labels = collect_dagger_round(env, actor, TEACHER_SHARE ** round_, settings.imitation_action_noise,
-                                               generator)
-        observations.append(visited)
-        targets.append(labels)
-        data, target = torch.cat(observations), torch.cat(targets)
+        collect_dagger_round(env, actor, TEACHER_SHARE ** round_, settings.imitation_action_noise, generator,
+                             aggregate)
+        data, target = aggregate.observations, aggregate.labels
         if round_ == 0:
             actor.update_normalization(data)
         curves["imitation_action_mse"].append(_regress(actor, optimizer, data, target, settings, generator))
@@ -116,28 +113,59 @@ def imitate_teacher(runner: OnPolicyRunner, env: ForceTrackingEnv, settings: PPO
     return curves
 
 
+class DaggerData:
+    """Every DAgger round's visited observations (the groups the student reads) and the teacher's labels, in one
+    block allocated for all rounds and filled in order. Per-step copies joined per round, then again over the
+    rounds, held each sample two to three times: a 256-env bench shelf training peaked at 13-15 GB."""
+
+    def __init__(self, capacity: int, groups: list[str]):
+        self.capacity, self.groups, self.size = capacity, groups, 0
+        self._observations: TensorDict | None = None
+        self._labels = torch.empty(0)
+
+    def add(self, observations: TensorDict, labels: torch.Tensor) -> None:
+        n = len(labels)
+        if self.size + n > self.capacity:
+            raise ValueError(f"DAgger data full: {self.size} + {n} samples exceed the {self.capacity} allocated")
+        if self._observations is None:  # allocated at the first step, when the groups' widths are known
+            self._observations = TensorDict({g: torch.empty(self.capacity, observations[g].shape[1])
+                                             for g in self.groups}, batch_size=[self.capacity])
+            self._labels = torch.empty(self.capacity, labels.shape[1])
+        self._observations[self.size:self.size + n] = observations.select(*self.groups)
+        self._labels[self.size:self.size + n] = labels
+        self.size += n
+
+    @property
+    def observations(self) -> TensorDict:
+        """The samples so far (views, no copy)."""
+        if self._observations is None:
+            raise ValueError("no DAgger sample yet")
+        return self._observations[:self.size]
+
+    @property
+    def labels(self) -> torch.Tensor:
+        return self._labels[:self.size]
+
+
 def collect_dagger_round(env: ForceTrackingEnv, student: torch.nn.Module, teacher_share: float, action_noise: float,
-                         generator: torch.Generator) -> tuple[TensorDict, torch.Tensor]:
+                         generator: torch.Generator, data: DaggerData) -> None:
     """One episode per env from a fresh reset plus Gaussian action noise, the first ``teacher_share`` of the envs
     driven by the teacher and the others by ``student`` (DAgger's mixture: the data stays near the states a good
-    controller visits while covering the student's own); returns every visited observation and the teacher's action
-    at it (its label). Where the student drives, the teacher's integrators follow the executed action
+    controller visits while covering the student's own); adds every visited observation and the teacher's action
+    at it (its label) to ``data``. Where the student drives, the teacher's integrators follow the executed action
     (``PrivilegedTeacher.follow``), so each label is a correction of what the student did."""
     obs = env.reset_all()
-    observations, labels = [], []
     by_teacher = (torch.arange(env.num_envs) < round(teacher_share * env.num_envs))[:, None]
     by_student = np.flatnonzero(~by_teacher[:, 0].numpy())
     with torch.inference_mode():
         for _ in range(env.max_episode_length):
             label = torch.from_numpy(env.teacher_action()).float()  # once per step: the teacher has state
-            observations.append(obs.clone())
-            labels.append(label)
+            data.add(obs, label)
             executed = torch.where(by_teacher, label, student(obs)) if by_student.size else label
             executed = executed + action_noise * torch.randn(label.shape, generator=generator)
             if by_student.size:
                 env.teacher_follows(executed.numpy(), by_student)
             obs, *_ = env.step(executed)
-    return torch.cat(observations), torch.cat(labels)
 
 
 def selection_score(actor: torch.nn.Module, env: ForceTrackingEnv, seed: int) -> dict:

@@ -12,8 +12,8 @@ from opt2vla.control.env import ForceTrackingEnv, in_base_frame
 from opt2vla.control.observations import actor_columns
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import run_first_episodes, sustained_window, teacher_actor
-from opt2vla.control.teacher import ARM_JOINTS, TeacherGains
-from opt2vla.control.training import collect_dagger_round
+from opt2vla.control.teacher import ARM_JOINTS, PrivilegedTeacher, TeacherGains
+from opt2vla.control.training import DaggerData, collect_dagger_round
 from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.geometry import box_corners, quat_to_matrix
 from opt2vla.sim.batched import CONTROL_DT_S, N_ROBOT_QPOS
@@ -56,6 +56,24 @@ def test_the_teacher_pushes_the_box_into_the_wall_band_at_the_commanded_force():
     library = _library([Case("shelf_push", ShelfPushParams(), 10.0)])
     [outcome] = _teacher_episodes("shelf_push", library)
     assert outcome.success and not outcome.fell and outcome.mae_n < 1.0
+
+
+@pytest.mark.parametrize("push_lead_m", [TeacherGains().push_lead_m, 0.0])
+def test_a_push_commanded_to_stop_short_of_the_wall_still_brings_the_box_there(push_lead_m):
+    """The training randomization's command offsets (2 cm) can end a push short of the wall; the teacher's
+    guarded move (``push_lead_m`` ahead of a touching palm until the force loop may engage) still brings the box
+    into the wall band, and without it the box stops short."""
+    library = _library([Case("shelf_push", ShelfPushParams(box_offset_y_m=0.03), 5.0)])
+    env = ForceTrackingEnv("shelf_push", library, Variant.FCT, 1, EVALUATION, seed=0, trajectories=np.array([0]))
+    try:
+        env.teacher = PrivilegedTeacher("shelf_push", env.sim.model, 1, env._kp0,
+                                        gains=TeacherGains(push_lead_m=push_lead_m))
+        env._ee_command_offset[0, 4] = 0.025  # the right palm's push ends 2.5 cm short (base y, away from the wall)
+        env._obs = env._observe(env.sim.sense(), env.current_references())  # the actor reads the offset command
+        [outcome] = run_first_episodes(env, teacher_actor)
+    finally:
+        env.close()
+    assert outcome.success == (push_lead_m > 0) and not outcome.fell
 
 
 def test_the_lightest_grips_lift_the_box_and_hold_it_for_two_seconds(lightest_grips):
@@ -103,7 +121,9 @@ def test_dagger_labels_are_the_teachers_actions_on_the_students_own_states(libra
     env = ForceTrackingEnv("box_pickup", library, Variant.FCT, 2, EVALUATION, seed=0, trajectories=np.arange(2))
     twin = ForceTrackingEnv("box_pickup", library, Variant.FCT, 2, EVALUATION, seed=0, trajectories=np.arange(2))
     try:
-        visited, labels = collect_dagger_round(env, zero_student, 0.0, 0.0, torch.Generator().manual_seed(0))
+        data = DaggerData(2 * env.max_episode_length, ["policy"])
+        collect_dagger_round(env, zero_student, 0.0, 0.0, torch.Generator().manual_seed(0), data)
+        visited, labels = data.observations, data.labels
         twin.reset_all()
         expected = []
         for _ in range(twin.max_episode_length):
@@ -114,7 +134,7 @@ def test_dagger_labels_are_the_teachers_actions_on_the_students_own_states(libra
         env.close()
         twin.close()
     torch.testing.assert_close(labels, torch.cat(expected))
-    assert len(visited) == len(labels) == 2 * env.max_episode_length
+    assert len(visited) == len(labels) == 2 * env.max_episode_length and list(visited.keys()) == ["policy"]
     assert labels.abs().mean() > 0.1  # the teacher asks for the reach the zero student never makes
 
 

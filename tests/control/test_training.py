@@ -1,9 +1,10 @@
 import numpy as np
 import pytest
 import torch
+from tensordict import TensorDict
 
 from opt2vla.control.benchmark import bench_ppo
-from opt2vla.control.training import selection_rank, success_at_force_rate, train_controller
+from opt2vla.control.training import DaggerData, selection_rank, success_at_force_rate, train_controller
 from schemas.control import PPOSettings, Variant
 
 
@@ -91,3 +92,14 @@ def test_ppo_benchmark_splits_an_iteration_into_collection_and_update(library):
     assert 0 < result["collection_ratio"] < 1
     assert result["visited_states_physics_control_steps_per_s"] == pytest.approx(
         result["collection_control_steps_per_s"] / result["collection_ratio"])
+
+
+def test_dagger_data_keeps_the_students_groups_in_order_and_refuses_more_than_it_allocated():
+    data = DaggerData(5, ["policy"])
+    for step in range(2):
+        obs = TensorDict({"policy": torch.full((2, 3), float(step)), "critic": torch.ones(2, 7)}, batch_size=[2])
+        data.add(obs, torch.full((2, 29), float(step)))
+    assert list(data.observations.keys()) == ["policy"] and len(data.observations) == len(data.labels) == 4
+    assert data.observations["policy"][:, 0].tolist() == [0.0, 0.0, 1.0, 1.0] == data.labels[:, 0].tolist()
+    with pytest.raises(ValueError, match="4 \\+ 2 samples exceed the 5 allocated"):
+        data.add(obs, torch.zeros(2, 29))

@@ -1,7 +1,7 @@
 """A new skill touches one module: a toy skill (a ball the right palm must press down) registered through the
 same interface as the three factory skills, whose scene builds and simulates, whose variation samples and whose
 success test the shared entry points (``trace_success``, ``evaluated_hands``, ``sample_params``, the teacher's
-``force_regulated``) dispatch to, and whose prompt names the force band."""
+``contact_phases``) dispatch to, and whose prompt names the force band."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from pydantic import BaseModel, Field
 
-from opt2vla.control.teacher import force_regulated
+from opt2vla.control.teacher import contact_phases
 from opt2vla.robot import model as robot
 from opt2vla.skills import get_skill, scene, skill_names
 from opt2vla.skills.sampling import sample_params
@@ -75,7 +75,8 @@ def test_a_registered_skill_builds_simulates_samples_and_is_scored_by_the_shared
     assert get_skill("ball_press").prompt(3.0) == "Press the ball gently."
     assert get_skill("ball_press").prompt(20.0) == "Press the ball strongly."
     in_contact = np.ones((2, 2), dtype=bool)
-    assert force_regulated("ball_press", in_contact, np.zeros((2, 7))).tolist() == [[False, True]] * 2
+    regulated, before_engagement = contact_phases("ball_press", in_contact, np.zeros((2, 7)))
+    assert regulated.tolist() == [[False, True]] * 2 and not before_engagement.any()
     groups = get_skill("ball_press").grid_groups(BallGrid(forces_n=(10.0, 5.0), ball_xs_m=(0.4, 0.5)))
     assert [(g.scene.ball_x_m, g.forces_n) for g in groups] == [(0.4, (5.0, 10.0)), (0.5, (5.0, 10.0))]
     params = sample_params("ball_press", seed=3, appearance=2)
