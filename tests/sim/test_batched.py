@@ -160,3 +160,25 @@ def test_per_simulation_pd_gains_gravity_and_state(pickup):
         np.testing.assert_allclose(sim.sense(np.array([0])).joint_pos, qpos[:1])
     finally:
         sim.close()
+
+
+def test_what_is_done_to_one_simulation_leaves_the_others_bit_identical(pickup):
+    """No coupling between the simulations of one shard: re-gaining, re-weighting and resetting simulation 3 mid-run
+    leaves simulation 0's trajectory exactly as in a run where nothing is done to 3."""
+    def trajectory(disturb: bool) -> np.ndarray:
+        sim = BatchedSim(pickup, [pickup.default_params()] * 4, n_workers=1, seed=0)
+        try:
+            kp, kd = (np.array([g[j] for j in g1.JOINT_NAMES]) for g in g1.pd_gains())
+            out = []
+            for step in range(40):
+                if disturb and step == 10:
+                    sim.set_pd(np.array([3]), 1.3 * kp[None], 2.0 * kd[None])
+                    sim.set_gravity(np.array([3]), np.array([[0.0, 0.0, -8.0]]))
+                    sim.reset(np.array([3]))
+                sim.step(sim.default_joint_pos)
+                out.append(sim.qpos(np.array([0]))[0])
+            return np.array(out)
+        finally:
+            sim.close()
+
+    np.testing.assert_array_equal(trajectory(False), trajectory(True))
