@@ -1,6 +1,7 @@
 """Exploration, not a factory command: per closed-loop row, skill and prompt, the issued and measured palm force
-means over the command windows (per hand, averaged over the scenes) and how many episodes fail the task gate, from a
-committed ``closed_loop_episodes.json``.
+means over the command windows (per hand, averaged over the scenes), how many episodes fail the task gate, and each
+episode whose first unmet gate is the mean force (issued -> measured, first hand), from a committed
+``closed_loop_episodes.json``.
 
     .venv/bin/python results/explorations/closed_loop_forces.py results/vla/closed_loop_episodes.json oracle C7
 """
@@ -22,6 +23,10 @@ def main(episodes_json: str, *rows: str) -> None:
                 issued_n, measured_n = (" / ".join(f"{f:.1f}" for f in means) for means in (issued, measured))
                 print(f"{row} {skill} {prompt}: issued {issued_n} N, measured {measured_n} N (per hand), "
                       f"task failed in {failed} of {len(runs)}")
+                mean_force = [f"{run['issued_mean_n'][0]:.1f} -> {run['measured_mean_n'][0]:.1f}"
+                              for run in runs if run["first_unmet"] == "mean_force"]
+                if mean_force:
+                    print(f"  mean-force failures ({len(mean_force)}): {', '.join(mean_force)} N")
 
 
 if __name__ == "__main__":

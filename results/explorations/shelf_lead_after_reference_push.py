@@ -6,9 +6,11 @@ pressing after it (+2.2 N over the command on bench, `results/README.md`). Here 
 reference push has ended (the reference palm moves less than ``--still-mm-s`` along the push), i.e. only for a push
 whose plan stopped short. The teacher is patched in this process only (the factory's code and digests are
 untouched); the bench shelf FCT student is trained exactly as the stage trains it (seed 0), then scored like
-``opt2vla eval forces`` (seed 0, reset noise only, 5-20 N), with the mean signed force error per level.
+``opt2vla eval forces`` (seed 0, reset noise only, 5-20 N) into ``OUT/force_tracking_episodes.json``, which
+``force_bias_by_scene.py`` reads (the mean signed force error per level and per placement).
 
     OMP_NUM_THREADS=1 .venv/bin/python results/explorations/shelf_lead_after_reference_push.py .factory/store OUT
+    .venv/bin/python results/explorations/force_bias_by_scene.py OUT/force_tracking_episodes.json shelf_push FCT
 """
 
 import argparse
@@ -65,18 +67,10 @@ def main() -> None:
     library = load_library(existing_library(preset.to_generation["shelf_push"], args.store))
     result = train_controller("shelf_push", Variant.FCT, library, preset.fct_settings("shelf_push"), args.out, seed=0)
     row = evaluate_force_tracking("shelf_push", Variant.FCT, library, policy_actor(torch.jit.load(result.policy_jit)))
-    records = row.pop("records")
-    by_level = {}
-    for level in sorted({r["target_force_n"] for r in records}):
-        rs = [r for r in records if r["target_force_n"] == level]
-        means = [r["measured_mean_n"] - level for r in rs if r["measured_mean_n"] is not None]
-        by_level[str(level)] = {"success_rate": float(np.mean([r["success"] for r in rs])),
-                                "fall_rate": float(np.mean([r["fell"] for r in rs])),
-                                "mean_force_minus_target_n": float(np.mean(means)) if means else None}
-    summary = {"still_mm_s": args.still_mm_s, "kept_round": kept_imitation_round(result.curves), **row,
-               "by_level": by_level}
+    (args.out / "force_tracking_episodes.json").write_text(json.dumps({"shelf_push": {"FCT": row}}))
+    summary = {"still_mm_s": args.still_mm_s, "kept_round": kept_imitation_round(result.curves),
+               **{k: v for k, v in row.items() if k != "records"}}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
-    (args.out / "records.json").write_text(json.dumps(records))
     print(json.dumps(summary, indent=1))
 
 
