@@ -69,8 +69,8 @@ def _retry(action: Callable[[], object], what: str) -> object:
     return wait_for(attempt, 20, what)
 
 
-def _open_custom_run(driver: webdriver.Chrome, ui: Served, deployment: str) -> str:
-    """Deployments page -> the deployment -> Run -> Custom run; returns the run name the form proposes."""
+def _open_custom_run(driver: webdriver.Chrome, ui: Served, deployment: str) -> None:
+    """Deployments page -> the deployment -> Run -> Custom run, until the form shows its run name."""
     driver.get(f"{ui.ui}/deployments")
     time.sleep(1)  # the community pop-up appears on the first visit
     for button in driver.find_elements(By.XPATH, "//button[normalize-space()='Skip']"):
@@ -78,8 +78,7 @@ def _open_custom_run(driver: webdriver.Chrome, ui: Served, deployment: str) -> s
     driver.find_element(By.LINK_TEXT, deployment).click()
     driver.find_element(By.XPATH, "//button[normalize-space()='Run']").click()
     driver.find_element(By.LINK_TEXT, "Custom run").click()
-    return _retry(lambda: driver.find_element(By.XPATH, "//input[@type='text']").get_attribute("value"),
-                  "the run form")
+    _retry(lambda: driver.find_element(By.XPATH, "//input[@type='text']").get_attribute("value"), "the run form")
 
 
 def _fill(driver: webdriver.Chrome, label: str, value: str) -> None:
@@ -89,19 +88,42 @@ def _fill(driver: webdriver.Chrome, label: str, value: str) -> None:
     box.send_keys(value)
 
 
-def _submit_and_wait(driver: webdriver.Chrome, ui: Served, run_name: str, shots: Path, prefix: str) -> None:
+def _deployment_runs(ui: Served, deployment: str) -> set[str]:
+    [record] = ui.post("deployments/filter", {"deployments": {"name": {"any_": [deployment]}}})
+    runs = ui.post("flow_runs/filter", {"flow_runs": {"deployment_id": {"any_": [record["id"]]}}})
+    return {run["id"] for run in runs}
+
+
+def _poll(predicate: Callable[[], str | None], timeout_s: float) -> str | None:
+    try:
+        return wait_for(predicate, timeout_s, "")
+    except TimeoutError:
+        return None
+
+
+def _submit_and_wait(driver: webdriver.Chrome, ui: Served, deployment: str, shots: Path, prefix: str) -> None:
     """Submit the form, find the run it created, and once the run has ended check its page shows it Completed.
     While it runs the browser waits on a blank page and the state is polled through the API: the run page redraws
     its graph with software WebGL, which took a core from the run (the factory then outlasted the timeout on two
-    cores)."""
+    cores). The run is found as the deployment's run that was not there before the click, not by the name the form
+    proposed (once, in CI, no run of that name appeared within 60 s; the page was not kept, so the cause is unknown):
+    a click the form did not take is repeated once, and a form that never submits fails with the page's text."""
+    before = _deployment_runs(ui, deployment)
     driver.save_screenshot(str(shots / f"{prefix}-1-form.png"))
     driver.find_element(By.XPATH, "//button[normalize-space()='Submit']").click()
 
     def created() -> str | None:  # through the API: the UI's toast with the run's link can pass before it is read
-        runs = ui.post("flow_runs/filter", {"flow_runs": {"name": {"any_": [run_name]}}})
-        return runs[0]["id"] if runs else None
+        return next(iter(_deployment_runs(ui, deployment) - before), None)
 
-    run_id = wait_for(created, 60, f"the run {run_name} the form submitted")
+    run_id = _poll(created, 30)
+    if run_id is None:  # a click the form did not take: it leaves the form once it has submitted
+        driver.save_screenshot(str(shots / f"{prefix}-1-again.png"))
+        for button in driver.find_elements(By.XPATH, "//button[normalize-space()='Submit']"):
+            button.click()
+        run_id = _poll(created, 60)
+    if run_id is None:  # the page says why (a validation message); CI keeps no screenshot
+        page = driver.find_element(By.TAG_NAME, "body").text[:2000]
+        raise TimeoutError(f"no run of {deployment} came from its form; the page shows: {page}")
     driver.get("about:blank")
     link = f"{ui.ui}/runs/flow-run/{run_id}"
 
@@ -109,7 +131,7 @@ def _submit_and_wait(driver: webdriver.Chrome, ui: Served, run_name: str, shots:
         state = ui.get(f"flow_runs/{run_id}")["state_name"]
         return state if state in TERMINAL else None
 
-    wait_for(ended, RUN_TIMEOUT_S, f"run {run_name} to finish", poll_s=5.0)
+    wait_for(ended, RUN_TIMEOUT_S, f"the {deployment} run to finish", poll_s=5.0)
     driver.get(link)
 
     def shown_state() -> str | None:
@@ -144,10 +166,10 @@ def factory_from_form(browser, ui, tmp_path_factory) -> tuple[Path, str]:
     the store and the text of the run's summary artifact as the UI shows it."""
     shots = tmp_path_factory.mktemp("factory")
     store = shots / "store"
-    run_name = _open_custom_run(browser, ui, "factory")
+    _open_custom_run(browser, ui, "factory")
     _fill(browser, "Preset", "smoke")
     _fill(browser, "Store", str(store))
-    _submit_and_wait(browser, ui, run_name, shots, "factory")
+    _submit_and_wait(browser, ui, "factory", shots, "factory")
     text = _open_artifact(browser, "factory-summary")
     browser.save_screenshot(str(shots / "factory-3-artifacts.png"))
     return store, text
@@ -185,13 +207,13 @@ def test_the_stores_report_opens_in_the_browser_without_errors(browser, factory_
 
 def test_one_stage_rerun_from_its_form_runs_only_that_skill(browser, ui, tmp_path):
     store = tmp_path / "store"
-    run_name = _open_custom_run(browser, ui, "to_generation")
+    _open_custom_run(browser, ui, "to_generation")
     for skill in ("shelf_push", "box_pickup"):  # keep wipe: remove the other items of the skills list
         _retry(lambda s=skill: [t for t in browser.find_elements(By.TAG_NAME, "textarea")
                                 if t.get_attribute("value") == s][0]
                .find_element(By.XPATH, "./following::button[1]").click() or True, f"the {skill} item")
     _fill(browser, "Preset", "smoke")
     _fill(browser, "Store", str(store))
-    _submit_and_wait(browser, ui, run_name, tmp_path, "to_generation")
+    _submit_and_wait(browser, ui, "to_generation", tmp_path, "to_generation")
     assert "wipe" in _open_artifact(browser, "to-library-wipe")
     assert [m["summary"]["skill"] for m in list_artifacts(open_store(str(store)), "to_generation")] == ["wipe"]
