@@ -34,7 +34,6 @@ import opt2vla.control.teacher as teacher_module
 from opt2vla.control.rollout import policy_actor, teacher_actor
 from opt2vla.control.training import train_controller
 from opt2vla.evaluation.force_tracking import evaluate_force_tracking
-from opt2vla.skills import get_skill
 from opt2vla.skills.shelf_push import wall_gap_m
 from schemas.control import Randomization, Variant
 from schemas.presets import get_preset
@@ -43,6 +42,7 @@ from tasks.to_generation import existing_library, load_library
 
 Teacher = teacher_module.PrivilegedTeacher
 _committed_action, _committed_integral, _committed_follow = Teacher.action, Teacher._integral, Teacher.follow
+_committed_phases = teacher_module.contact_phases
 
 
 class _Leads:
@@ -56,10 +56,6 @@ class _Leads:
         return next(self._leads) if name == "push_lead_m" else getattr(self._gains, name)
 
 
-def _contact_faces(skill: str) -> dict:
-    return get_skill(skill).contact_faces
-
-
 def _along_push_removed(self, vector: np.ndarray, h: int) -> np.ndarray:
     normal = np.asarray(self.faces[h].normal)
     return vector - (vector @ normal) * normal
@@ -67,7 +63,7 @@ def _along_push_removed(self, vector: np.ndarray, h: int) -> np.ndarray:
 
 def patch_teacher(margin_m: float, engage_gap_m: float) -> None:
     def phases(skill, hand_in_contact, object_qpos):
-        in_contact = np.asarray(hand_in_contact, dtype=bool) & np.isin(np.arange(2), list(_contact_faces(skill)))
+        in_contact = np.logical_or(*_committed_phases(skill, hand_in_contact, object_qpos))
         engaged = (wall_gap_m(object_qpos[:, 0:3], object_qpos[:, 3:7]) <= engage_gap_m)[:, None]
         return in_contact & engaged, in_contact & ~engaged
 

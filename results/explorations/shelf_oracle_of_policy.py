@@ -1,6 +1,6 @@
 """Exploration, not a factory command: the closed loop's ``oracle`` row on the bench shelf push for any shelf FCT
-policy file (one an exploration trained, which the store does not hold), scored exactly as ``opt2vla eval vla``
-scores it (the reference commands, 10 scenes x three prompts, simulator seed 123, inference seed 0); with
+policy file (one an exploration trained, which the store does not hold), scored by ``opt2vla eval vla``'s own batch
+scoring (the reference commands, 10 scenes x three prompts, simulator seed 123, inference seed 0); with
 ``--planner DIR`` (a trained planner's ``policy`` folder, e.g. ``results/vla-policies/bench/C7/policy``) the row of
 that planner's commands instead. Writes ``OUT/closed_loop_episodes.json`` in the evaluation's layout (row ``oracle``
 or ``--row``), which ``closed_loop_forces.py`` reads, and prints the joint success per prompt. Run on the committed
@@ -18,12 +18,11 @@ from pathlib import Path
 import torch
 
 from opt2vla.control.rollout import policy_actor
-from opt2vla.evaluation.closed_loop import run_closed_loop
-from opt2vla.evaluation.protocol import score_episode
-from opt2vla.evaluation.scenes import INFERENCE_SEED, SCENES_PER_SKILL, SIMULATOR_SEED, scene_set
+from opt2vla.evaluation.scenes import SCENES_PER_SKILL, scene_set
 from opt2vla.vla.policy import Opt2VlaPolicy
 from schemas.presets import get_preset
 from tasks.to_generation import existing_library, load_library
+from tasks.vla_evaluation import _score_batch  # the evaluation's own batch scoring, so the rows are scored alike
 
 SKILL = "shelf_push"
 
@@ -41,9 +40,7 @@ def main() -> None:
     student = policy_actor(torch.jit.load(str(args.policy)))
     scores = {}
     for band, episodes in scene_set(SKILL, library, SCENES_PER_SKILL).items():
-        torch.manual_seed(INFERENCE_SEED)
-        runs = run_closed_loop(SKILL, library, student, planner, episodes, seed=SIMULATOR_SEED, log=False)
-        scores[band] = [score_episode(r.trace) for r in runs]
+        scores[band] = _score_batch(SKILL, library, student, planner, episodes, None, f"{args.row}_{band}")
         print(f"{band}: joint success {sum(s.joint for s in scores[band])} of {len(scores[band])}")
     joint = [s.joint for band in scores.values() for s in band]
     print(f"shelf {args.row} joint success {sum(joint) / len(joint):.1%}")
