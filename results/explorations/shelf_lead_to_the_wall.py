@@ -8,9 +8,8 @@ bench, +7.3 N at 1 N; ``results/README.md``). Leading only after the plan's push
 (``shelf_lead_after_reference_push.py``) lost the bias and the pushes. Here the teacher uses what it knows, the
 box's gap to the wall: the lead is the gap plus ``--margin-mm`` (at most ``push_lead_m``), so it ends at the wall;
 the palm integral does not wind up along the push while the lead acts (neither from the lead nor from an executed
-student push, :meth:`PrivilegedTeacher.follow`); and the force loop takes over at ``--engage-gap-mm`` (a box that
-approaches slowly stops short of a 2 mm engagement where the command is below the box's friction). The label just
-before the contact is a small press, just after it the force loop's.
+student push, :meth:`PrivilegedTeacher.follow`); and the force loop takes over at ``--engage-gap-mm`` (the committed
+2 mm, or 0: at the contact). The label just before the contact is a small press, just after it the force loop's.
 
 The teacher is patched in this process only (the factory's code and digests are untouched). ``--teacher-only``
 scores the patched teacher on the full sweep (1-20 N, 200 trajectories), under the evaluation's reset noise and
