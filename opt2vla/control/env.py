@@ -238,7 +238,8 @@ class ForceTrackingEnv(VecEnv):
         self._obs = self._observe(s, ref)
         return self._obs, torch.from_numpy(total).float(), torch.from_numpy(done), extras
 
-    def teacher_action(self) -> np.ndarray:
+    def teacher_action(self, ee_pos_world: np.ndarray | None = None,
+                       contact_force_n: np.ndarray | None = None) -> np.ndarray:
         """The privileged teacher's action for the next control period (``teacher.py``), with the variant's loops:
         MO without the force loop and the TO torque feedforward, FC without the feedforward, FCT with both. It
         labels the states the student visits (DAgger, ``training.py``).
@@ -249,11 +250,15 @@ class ForceTrackingEnv(VecEnv):
         see, and its least-squares fit shrinks every commanded motion and force toward the data's mean (errors
         in variables): the local wipe student held its force to 1 N but stroked 2-5 cm of a 7 cm plan. The noise
         is one offset per episode (``randomization.sample_episode``), not a new draw each step: a teacher that
-        followed a 2 cm jitter at 200 Hz shook the arms, and its labels could not be fit (action MSE 100x)."""
+        followed a 2 cm jitter at 200 Hz shook the arms, and its labels could not be fit (action MSE 100x).
+
+        ``ee_pos_world`` (N, 4, 3) and ``contact_force_n`` (N, 2), where given, replace those commands (a planner's,
+        ``commanded_teacher.py``); the rest of the reference (the TO posture and torques, the contact phases) stays."""
         qpos = self.sim.qpos()
         ref = self.library.sample(self._trajectory, self._t + CONTROL_DT_S)
-        ref = dataclasses.replace(ref, ee_pos=ref.ee_pos + self._ee_command_offset_world,
-                                  contact_force_n=np.maximum(ref.contact_force_n + self._force_command_offset, 0.0))
+        ee = ref.ee_pos + self._ee_command_offset_world if ee_pos_world is None else ee_pos_world
+        force = ref.contact_force_n + self._force_command_offset if contact_force_n is None else contact_force_n
+        ref = dataclasses.replace(ref, ee_pos=ee, contact_force_n=np.maximum(force, 0.0))
         target = self.teacher.action(qpos[:, :N_ROBOT_QPOS], self._palm_force, ref, qpos[:, N_ROBOT_QPOS:])
         return (target - self.sim.default_joint_pos) / self.cfg.action_scale
 

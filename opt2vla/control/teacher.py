@@ -22,6 +22,11 @@ hand tracks the push along the normal too, and once it touches the object it kee
 (a guarded move, ``push_lead_m`` beyond the palm) until the force loop may engage: a push whose commanded end
 stops short of the wall (the command offsets of the training randomization, 2 cm) otherwise left the box short
 (at 1-10 N, 54 % success where the offset was short, 87 % where it was long; ``results/README.md``).
+The lead acts only once the reference's own push has ended (its palm moves slower than ``push_still_m_s`` along
+the push): while the plan still pushes, the labels follow it. A lead during the whole push taught the student,
+which does not see the wall contact, to keep pressing after it: the shelf student's closed-loop score with the
+lead gated this way is 83.3 % where the ungated one's was 46.7 % (the gentle prompt 3.2 N issued, 3.2 N measured;
+8.6 N ungated; ``results/README.md``).
 """
 
 from __future__ import annotations
@@ -54,6 +59,7 @@ class TeacherGains:
     force_integral_limit_n: float = 25.0  # the most force the integral term adds (anti-windup)
     carry_time_constant_s: float = 0.2  # how fast an executed arm deviation no integral absorbs fades (follow)
     push_lead_m: float = 0.02  # a touching push keeps its target this far ahead until the force loop may engage
+    push_still_m_s: float = 0.005  # ... once the reference palm moves slower than this along the push
     touch_force_n: float = 1.0  # a palm force above this in a contact phase: the hand touches the object
 
 
@@ -76,6 +82,8 @@ class PrivilegedTeacher:
         self._target = np.zeros((num_envs, len(g1.JOINT_NAMES)))
         self._regulated = np.zeros((num_envs, 2), dtype=bool)
         self._touched = np.zeros((num_envs, 2), dtype=bool)  # the palm touched the object in this contact phase
+        self._previous_reference_palm = np.zeros((num_envs, 2, 3))  # the last action's, along the push
+        self._has_previous_reference = np.zeros(num_envs, dtype=bool)
         self._force_direction = np.zeros((num_envs, 2, len(ARM_JOINTS["left"])))
         self._integral_map = np.zeros((num_envs, 2, len(ARM_JOINTS["left"]), 3))
         self._carry = np.zeros((num_envs, len(g1.JOINT_NAMES)))  # executed arm deviations, see :meth:`follow`
@@ -85,6 +93,7 @@ class PrivilegedTeacher:
         self._position_integral[ids] = 0.0
         self._carry[ids] = 0.0
         self._touched[ids] = False
+        self._has_previous_reference[ids] = False
 
     def action(self, robot_qpos: np.ndarray, palm_force: np.ndarray, ref, object_qpos: np.ndarray) -> np.ndarray:
         """Joint-position targets (N, 29) for the next control period. ``robot_qpos`` (N, 36) measured,
@@ -95,7 +104,7 @@ class PrivilegedTeacher:
         regulated, before_engagement = contact_phases(self.skill, ref.hand_in_contact, object_qpos)
         regulated &= self.force_loop
         self._touched = ref.hand_in_contact & (self._touched | (palm_force > g.touch_force_n))
-        leading = before_engagement & self._touched
+        leading = before_engagement & self._touched & ~self._reference_pushing(ref.ee_pos[:, :2])
         for e in range(self.num_envs):
             ref_rot = self._site_frames(np.concatenate([ref.base_pos[e], ref.base_quat[e], ref.joint_pos[e]]))[1]
             (pos, rot), jacobians = self._site_frames(robot_qpos[e]), self._jacobians()
@@ -179,6 +188,18 @@ class PrivilegedTeacher:
                     self._position_integral[e, h] = np.clip(before + shift, -position_limit, position_limit)
                     absorbed = self._integral_map[e, h] @ (self._position_integral[e, h] - before)
                 self._carry[e, joints] = fade * (self._carry[e, joints] + delta - absorbed)
+
+    def _reference_pushing(self, reference_palm: np.ndarray) -> np.ndarray:
+        """(N, 2): where the reference palm (N, 2, 3) moved faster than ``push_still_m_s`` along its contact
+        face's push over the last control period (never in an episode's first action)."""
+        moved = np.where(self._has_previous_reference[:, None, None], reference_palm - self._previous_reference_palm,
+                         0.0)
+        self._previous_reference_palm[:] = reference_palm
+        self._has_previous_reference[:] = True
+        pushing = np.zeros((self.num_envs, 2), dtype=bool)
+        for h, face in self.faces.items():
+            pushing[:, h] = moved[:, h] @ -np.asarray(face.normal) > self.gains.push_still_m_s * CONTROL_DT_S
+        return pushing
 
     def _integral(self, e: int, h: int, error: np.ndarray, regulated: bool) -> np.ndarray:
         """Integral term of the palm position error where the force loop does not act: in free space (the hand

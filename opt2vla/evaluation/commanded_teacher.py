@@ -11,15 +11,12 @@ reference: the row separates the planner's failures from the student's.
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 from tensordict import TensorDict
 
 from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.observations import actor_columns
 from opt2vla.geometry import quat_to_matrix
-from opt2vla.sim.batched import CONTROL_DT_S, N_ROBOT_QPOS
 
 
 def commanded_teacher_actor(env: ForceTrackingEnv, obs: TensorDict) -> np.ndarray:
@@ -30,9 +27,4 @@ def commanded_teacher_actor(env: ForceTrackingEnv, obs: TensorDict) -> np.ndarra
     qpos = env.sim.qpos()
     local = policy[:, columns["ref_ee_pos"]].reshape(env.num_envs, -1, 3)
     world = np.einsum("nij,nkj->nki", quat_to_matrix(qpos[:, 3:7]), local) + qpos[:, None, :3]
-    # the clock and the measured palm force the env's own ``teacher_action`` reads (it follows the reference)
-    ref = env.library.sample(env._trajectory, env._t + CONTROL_DT_S)
-    ref = dataclasses.replace(ref, ee_pos=world,
-                              contact_force_n=np.maximum(policy[:, columns["ref_contact_force"]], 0.0))
-    target = env.teacher.action(qpos[:, :N_ROBOT_QPOS], env._palm_force, ref, qpos[:, N_ROBOT_QPOS:])
-    return (target - env.sim.default_joint_pos) / env.cfg.action_scale
+    return env.teacher_action(world, policy[:, columns["ref_contact_force"]])

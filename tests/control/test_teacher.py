@@ -76,6 +76,44 @@ def test_a_push_commanded_to_stop_short_of_the_wall_still_brings_the_box_there(p
     assert outcome.success == (push_lead_m > 0) and not outcome.fell
 
 
+def test_the_guarded_push_leads_only_once_the_reference_push_has_ended():
+    """A touching palm on its reference, the box short of the wall: while the plan's palm still moves along the
+    push, the label follows the plan (the same as a lead-free teacher's); once the plan's palm stands still, the lead
+    acts. A lead along the whole push taught the student, which does not see the wall contact, to press on after
+    it. (Driven by the teacher itself the palm lags a moving plan by more than the lead, so only such a state, one a
+    student visits, tells the two apart.)"""
+    library = _library([Case("shelf_push", ShelfPushParams(), 5.0)])
+    env = ForceTrackingEnv("shelf_push", library, Variant.FCT, 1, EVALUATION, seed=0, trajectories=np.array([0]))
+    try:
+        model, kp, box_at_start = env.sim.model, env._kp0, env.sim.qpos()[:, N_ROBOT_QPOS:]
+    finally:
+        env.close()
+    face = PrivilegedTeacher("shelf_push", model, 1, kp).faces[1]
+    times = np.arange(0.0, library.duration_s(np.array([0]))[0], CONTROL_DT_S)
+    palm = library.sample(np.zeros(len(times), dtype=int), times)
+    speed = np.diff(palm.ee_pos[:, 1], axis=0) @ -np.asarray(face.normal) / CONTROL_DT_S
+    touching = palm.hand_in_contact[1:, 1]
+    still = TeacherGains().push_still_m_s
+
+    def labels(k: int, previous: int) -> list[np.ndarray]:
+        """With and without the lead, at step ``k`` after a call at step ``previous``."""
+        out = []
+        for lead in (TeacherGains().push_lead_m, 0.0):
+            teacher = PrivilegedTeacher("shelf_push", model, 1, kp, gains=TeacherGains(push_lead_m=lead))
+            for step in (previous, k):
+                ref = library.sample(np.array([0]), times[step:step + 1])
+                qpos = np.concatenate([ref.base_pos, ref.base_quat, ref.joint_pos], axis=1)
+                target = teacher.action(qpos, np.array([[0.0, 5.0]]), ref, box_at_start)
+            out.append(target)
+        return out
+
+    pushing = int(np.flatnonzero(touching & (speed > 2 * still))[0]) + 1
+    with_lead, lead_free = labels(pushing, pushing - 1)
+    np.testing.assert_allclose(with_lead, lead_free, atol=1e-12)
+    with_lead, lead_free = labels(pushing, pushing)  # the same reference twice: the plan's palm stands still
+    assert np.abs(with_lead - lead_free).max() > 1e-3
+
+
 def test_the_lightest_grips_lift_the_box_and_hold_it_for_two_seconds(lightest_grips):
     """The box's lowest point stays >= 5 cm above the tabletop through the final 2 s of holding, at the commanded
     grip (the force loop does not squeeze harder than asked)."""
