@@ -1,5 +1,10 @@
 """Exploration, not a factory command: does the shelf student's force bias come from the teacher's guarded push?
 
+Adopted since: the teacher's lead is gated this way in ``opt2vla/control/teacher.py`` (``push_still_m_s``), so on
+the current code the patch below repeats the factory's own gating and the script trains the factory's bench shelf
+student (its closed loop byte-identical to the committed student's); it stays as the record of how the change was
+found.
+
 The committed teacher keeps a touching push's target ``push_lead_m`` ahead of the palm from the first touch until the
 box reaches the wall, so its labels during every push lead the plan; the student, blind to the wall contact, keeps
 pressing after it (+2.2 N over the command on bench, `results/README.md`). Here the lead acts only once the
