@@ -1,9 +1,9 @@
 """Exploration, not a factory command: does the shelf student's force bias come from the teacher's guarded push?
 
-Adopted since: the teacher's lead is gated this way in ``opt2vla/control/teacher.py`` (``push_still_m_s``), so on
-the current code the patch below repeats the factory's own gating and the script trains the factory's bench shelf
-student (its closed loop byte-identical to the committed student's); it stays as the record of how the change was
-found.
+Adopted since (commit 42a4729): the teacher's lead is gated this way in ``opt2vla/control/teacher.py``
+(``push_still_m_s``), and the factory's bench shelf student scores in the closed loop exactly as this script's
+committed student did. On the current code the patch below applies the same gating a second time (not rerun); the
+script stays as the record of how the change was found.
 
 The committed teacher keeps a touching push's target ``push_lead_m`` ahead of the palm from the first touch until the
 box reaches the wall, so its labels during every push lead the plan; the student, blind to the wall contact, keeps

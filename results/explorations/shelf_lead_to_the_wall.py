@@ -11,7 +11,9 @@ the palm integral does not wind up along the push while the lead acts (neither f
 student push, :meth:`PrivilegedTeacher.follow`); and the force loop takes over at ``--engage-gap-mm`` (the committed
 2 mm, or 0: at the contact). The label just before the contact is a small press, just after it the force loop's.
 
-The teacher is patched in this process only (the factory's code and digests are untouched). ``--teacher-only``
+The teacher is patched in this process only (the factory's code and digests are untouched). Measured on the code
+before commit 42a4729; since then the factory's teacher also gates its lead on the plan's push, which this patch
+does not undo, so a rerun measures both together. ``--teacher-only``
 scores the patched teacher on the full sweep (1-20 N, 200 trajectories), under the evaluation's reset noise and
 under the training randomization (whose command offsets leave pushes short); otherwise the bench shelf FCT student
 is trained exactly as the stage trains it (seed 0) and scored like ``opt2vla eval forces`` (seed 0, reset noise
