@@ -45,3 +45,27 @@ def test_the_console_of_work_outside_a_flow_shows_each_step_once(capsys):
         progress.step("flow step")
     printed = capsys.readouterr().out + screen.getvalue()
     assert printed.count("row: done") == 1 and printed.count("flow step") == 2
+
+
+def test_a_console_that_is_not_a_terminal_prints_long_bars_as_plain_lines():
+    from io import StringIO
+
+    from rich.console import Console
+
+    from opt2vla.cli.progress import ConsoleProgress
+
+    log = StringIO()
+    with ConsoleProgress(Console(file=log, width=80), plain_every_s=0.0):  # a log file: rich draws no bars there
+        shards = progress.bar("shards", "rollout shards recorded", 3)
+        for _ in range(3):
+            shards.advance()
+    assert [line.split(" (")[0] for line in log.getvalue().splitlines() if line.strip()] == [
+        "rollout shards recorded: 0/3", "rollout shards recorded: 1/3", "rollout shards recorded: 2/3",
+        "rollout shards recorded: 3/3"]
+
+    quiet, terminal = StringIO(), StringIO()
+    with ConsoleProgress(Console(file=quiet, width=80)):  # short work: no line before two minutes have passed
+        progress.bar("quick", "quick work", 2).advance(2)
+    with ConsoleProgress(Console(file=terminal, width=80, force_terminal=True), plain_every_s=0.0):
+        progress.bar("drawn", "drawn work", 2).advance(2)
+    assert quiet.getvalue().strip() == "" and "drawn work: " not in terminal.getvalue()
