@@ -39,8 +39,9 @@ def failed_attempts(store_url: str, release: str, skill: str) -> None:
           f"{len(low)} attempts at 1-5 N")
     for a in failed:
         never_pressed = a["force_mae_n"] is not None and abs(a["force_mae_n"] - a["target_force_n"]) < 0.2
+        notes = (", fell" if a["fell"] else "") + (", never pressed" if never_pressed else "")
         print(f"  {a['band']:6s} {a['target_force_n']:4.1f} N, slot {a['episode']} attempt {a['attempt']}, "
-              f"trajectory {a['trajectory']}{', fell' if a['fell'] else ''}{', never pressed' if never_pressed else ''}")
+              f"trajectory {a['trajectory']}{notes}")
 
 
 def released_references(pulled: Path, skill: str) -> None:
