@@ -123,15 +123,21 @@ def dataset_pull(
 
 @dataset_app.command("verify")
 def dataset_verify(folder: Annotated[Path, typer.Argument(help="a pulled release folder")]) -> None:
-    """Check every file of a pulled release against its manifest; exit 1 naming each problem."""
+    """Check every file of a pulled release against its manifest, then that its formats agree episode by episode
+    (meta/episodes.jsonl, LeRobot, GR00T and MCAP: prompt, target force, palm force, force reference, arm torque);
+    exit 1 naming each problem."""
+    from opt2vla.dataset.cross_check import cross_check_release
     from storage.releases import verify_release_dir
 
     problems = verify_release_dir(folder)
+    if not problems:
+        problems = cross_check_release(folder)
     for problem in problems:
-        console.print(f"[red]{problem}[/red]")
+        console.print(problem, style="red", markup=False)
     if problems:
         raise typer.Exit(1)
-    console.print(f"{folder}: every file matches the manifest")
+    console.print(f"{folder}: every file matches the manifest and the formats agree episode by episode",
+                  markup=False)
 
 
 @dataset_app.command("diff")

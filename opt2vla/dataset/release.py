@@ -14,6 +14,7 @@ from pathlib import Path
 
 from opt2vla import progress
 from opt2vla.dataset.card import FORCE_PLOT, dataset_card, plot_force_by_band
+from opt2vla.dataset.cross_check import cross_check_release
 from opt2vla.dataset.gr00t_export import export_v21, validate_v21_export
 from opt2vla.dataset.lerobot_writer import G1_LAYOUT, aggregate
 from opt2vla.dataset.mcap_log import relabel_episode_mcap, shard_log_name
@@ -36,10 +37,11 @@ def assemble_release(shards: list[Shard], out: Path, name: str, provenance: dict
     success and fall rates, yield per skill, bytes). ``provenance`` is written as ``provenance/provenance.json``
     with the GR00T validation added; ``provenance_files`` (name -> file: the TO libraries, the controllers) are
     copied beside it. ``scratch`` holds the validation's temporary dataset. Raises ``ValueError`` when no shard
-    holds a successful episode."""
+    holds a successful episode, or when the formats disagree on an episode (``cross_check_release``): such a
+    folder is never published."""
     repo_id = f"opt2vla/{name}"
-    steps = progress.bar(f"release {name} progress", f"release {name}: shards gathered, merged, exported, validated",
-                         len(shards) + 3)
+    steps = progress.bar(f"release {name} progress", f"release {name}: shards gathered, merged, exported, "
+                         "validated, cross-checked", len(shards) + 4)
     roots, episodes, attempts = [], [], {}
     for shard in shards:
         steps.advance()
@@ -65,6 +67,10 @@ def assemble_release(shards: list[Shard], out: Path, name: str, provenance: dict
     steps.advance()
     (out / "meta").mkdir()
     (out / "meta" / "episodes.jsonl").write_text("".join(json.dumps(e) + "\n" for e in episodes))
+    problems = cross_check_release(out)
+    if problems:
+        raise ValueError(f"release {name}: the formats disagree ({len(problems)} problems), first: {problems[0]}")
+    steps.advance()
     (out / "meta" / "quality.json").write_text(json.dumps(quality, indent=1))
     provenance = {**provenance, "gr00t_validation": validation}
     (out / "provenance").mkdir()

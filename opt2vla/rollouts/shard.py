@@ -28,8 +28,14 @@ def record_shard(skill: str, shard: int, specs: list[EpisodeSpec], library: Refe
                  metadata: dict | None = None) -> tuple[list[dict], list[dict]]:
     """Record ``specs`` into ``out`` (which must not hold a shard yet), success-gated: each slot is attempted until
     an episode succeeds, at most ``max_attempts`` times (``plan.retry``: a new seed and another trajectory of the
-    band). Only successful episodes are written. Returns the written episodes' metadata rows and one row per
-    attempt (``attempts.json``; a slot whose last attempt failed is out of attempts)."""
+    band). Only successful episodes are written. Returns the written episodes' metadata rows, in the order their
+    frames were written to ``lerobot/`` (recording order: a slot whose retry succeeded comes after the slots that
+    succeeded first), and one row per attempt (``attempts.json``; a slot whose last attempt failed is out of
+    attempts).
+
+    ``episodes.json`` keeps that recording order, so the i-th row describes LeRobot's episode i; the release
+    renumbers rows in this order and names every MCAP after it (``dataset.release``). Writing in slot order instead
+    would hold every retried episode's frames in memory until the slots before it succeed."""
     summaries: list[dict] = []
     attempts: list[dict] = []
     (out / "mcap").mkdir(parents=True)
@@ -57,7 +63,6 @@ def record_shard(skill: str, shard: int, specs: list[EpisodeSpec], library: Refe
                 break
 
     write_episodes(episodes(), out / "lerobot", f"opt2vla/{skill}-shard-{shard}", G1_LAYOUT)
-    summaries.sort(key=lambda row: row["episode"])
     (out / "episodes.json").write_text(json.dumps(summaries, indent=1))
     (out / "attempts.json").write_text(json.dumps(attempts, indent=1))
     return summaries, attempts
