@@ -1,38 +1,35 @@
-"""Code versions for artifact digests: a stage's version changes whenever the source it runs changes."""
+"""Stage versions for artifact digests: an artifact stays valid while what its stage computes is unchanged, however
+the code that computes it is laid out.
+
+A stage's digest covers its version (``STAGE_VERSIONS``), its config and its upstream digests, not the source files
+it runs: moving a function between modules, renaming a helper or rewording a docstring keeps every artifact (and
+the committed controllers and planners) valid. A change of what a stage computes bumps its version. The behaviour
+probes in ``tests/test_stage_versions.py`` run each stage's code on a small fixed input and compare the outputs
+with the ones recorded for its version (``tests/stage_behaviour.json``): a changed output under an unchanged
+version fails there, and says to bump.
+
+The versions before a stage's first bump are the source hashes that keyed its artifacts until then
+(``<release>+<12 hex>``), so switching to explicit versions retrained nothing. A bump writes ``<stage>-N`` with a
+comment naming what changed.
+"""
 
 from __future__ import annotations
 
-import functools
-import hashlib
-import importlib
-from pathlib import Path
-
-from opt2vla import __version__
-
-
-@functools.cache
-def code_version(*modules: str) -> str:
-    """``<release>+<hash>``: the hash covers the named modules' sources (every ``.py`` file of a package; sorted,
-    path and bytes). Stages name only what they run, so editing another stage's code keeps their artifacts."""
-    digest = hashlib.sha256()
-    for name in sorted(modules):
-        module = importlib.import_module(name)
-        source = Path(module.__file__)
-        files = sorted(source.parent.rglob("*.py")) if source.name == "__init__.py" else [source]
-        top = source.parent.parent if source.name == "__init__.py" else source.parent
-        for path in files:
-            digest.update(str(path.relative_to(top)).encode())
-            digest.update(path.read_bytes())
-    return f"{__version__}+{digest.hexdigest()[:12]}"
+STAGE_VERSIONS: dict[str, str] = {
+    "to_generation": "0.1.0+713c08e644fc",
+    "fct_training": "0.1.0+c37ae48631af",
+    "rollouts": "rollouts-2",  # episodes.json in LeRobot's (recording) order; was 0.1.0+d3e1e62158e6
+    "release": "0.1.0+1ad967657994",
+    "vla_features": "0.1.0+2858add554d7",
+    "vla_training": "0.1.0+edc014947e15",
+    "closed_loop": "closed_loop-1",
+}
+"""Each artifact stage's version (and the closed-loop evaluation's, which keys its cached batches)."""
 
 
-_SCENES = ("opt2vla.robot", "opt2vla.skills", "opt2vla.geometry", "schemas.skills")
-TO_GENERATION_PACKAGES = ("opt2vla.trajopt", *_SCENES, "schemas.trajopt", "schemas.to_generation", "schemas.tables")
-# the force-tracking evaluation and the protocol's mean-force tolerance pick the kept DAgger round
-FCT_TRAINING_PACKAGES = ("opt2vla.control", "opt2vla.sim.batched", "opt2vla.evaluation.force_tracking",
-                         "opt2vla.evaluation.protocol", *_SCENES, "schemas.control")
-ROLLOUT_PACKAGES = ("opt2vla.rollouts", "opt2vla.dataset", "opt2vla.control", "opt2vla.sim",
-                    "opt2vla.evaluation.force_tracking", *_SCENES, "schemas.dataset", "schemas.control")
-RELEASE_PACKAGES = ("opt2vla.dataset", "schemas.dataset")
-VLA_FEATURES_PACKAGES = ("opt2vla.vla.encoders", "opt2vla.vla.features")
-VLA_TRAINING_PACKAGES = ("opt2vla.vla", "opt2vla.evaluation.protocol", "schemas.vla")
+def stage_version(stage: str) -> str:
+    """The version of ``stage``; raises ValueError naming the known stages for another name."""
+    try:
+        return STAGE_VERSIONS[stage]
+    except KeyError:
+        raise ValueError(f"unknown stage {stage!r} (known: {', '.join(STAGE_VERSIONS)})") from None

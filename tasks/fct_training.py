@@ -11,7 +11,6 @@ from prefect import task
 from prefect.cache_policies import NO_CACHE
 
 from opt2vla.control.training import IMITATION_CURVES, selection_rank, train_controller
-from opt2vla.provenance import FCT_TRAINING_PACKAGES
 from schemas.artifacts import ArtifactRef
 from schemas.control import PPOSettings, Variant
 from tasks.quiet import quiet_policy_export
@@ -23,7 +22,7 @@ STAGE = "fct_training"
 
 def controller_artifact(skill: str, variant: Variant, settings: PPOSettings, library: ArtifactRef) -> StageArtifact:
     config = {"skill": skill, "variant": Variant(variant).value, "ppo": settings.model_dump(mode="json")}
-    return StageArtifact(STAGE, FCT_TRAINING_PACKAGES, config, {"to_generation": library.digest})
+    return StageArtifact(STAGE, config, {"to_generation": library.digest})
 
 
 def existing_controller(skill: str, variant: Variant, settings: PPOSettings, library: ArtifactRef,

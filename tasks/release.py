@@ -13,7 +13,6 @@ from prefect.artifacts import create_markdown_artifact
 
 from opt2vla import progress
 from opt2vla.dataset.release import Shard, assemble_release
-from opt2vla.provenance import RELEASE_PACKAGES
 from opt2vla.robot.model import asset_dir
 from schemas.artifacts import ArtifactRef
 from schemas.dataset import ReleaseConfig
@@ -33,7 +32,7 @@ def _upstream(shards: dict[str, list[ArtifactRef]], libraries: dict[str, Artifac
 
 
 def release_artifact(config: ReleaseConfig, shards, libraries, controllers) -> StageArtifact:
-    return StageArtifact(RELEASE_STAGE, RELEASE_PACKAGES, config.model_dump(mode="json"),
+    return StageArtifact(RELEASE_STAGE, config.model_dump(mode="json"),
                          _upstream(shards, libraries, controllers))
 
 

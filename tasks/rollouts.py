@@ -14,7 +14,6 @@ from prefect import task
 from prefect.cache_policies import NO_CACHE
 
 from opt2vla.control.rollout import policy_actor, teacher_actor
-from opt2vla.provenance import ROLLOUT_PACKAGES
 from opt2vla.rollouts.recorder import EpisodeSpec
 from opt2vla.rollouts.shard import record_shard
 from schemas.artifacts import ArtifactRef
@@ -30,7 +29,7 @@ STAGE = "rollouts"
 def shard_artifact(skill: str, shard: int, specs: list[EpisodeSpec], config: RolloutConfig, library: ArtifactRef,
                    controller: ArtifactRef) -> StageArtifact:
     return StageArtifact(
-        STAGE, ROLLOUT_PACKAGES,
+        STAGE,
         {"skill": skill, "shard": shard, "episodes": [vars(s) for s in specs],
          "simulations_per_batch": config.simulations_per_batch, "seed": config.seed,
          "max_attempts": config.max_attempts, "recorder": config.recorder},

@@ -1,8 +1,8 @@
 """What every stage task does with its artifact, in one place: digest -> existing artifact -> write -> reference.
 
-An artifact is identified by its stage, the code packages it depends on, its config and its upstream digests
-(``storage.artifact_digest``). The store is the only cache across runs: a task finds its artifact there or computes
-it (Prefect's own caching, where a task has any, is keyed on the flow run)."""
+An artifact is identified by its stage, the stage's version (``opt2vla.provenance.STAGE_VERSIONS``), its config and
+its upstream digests (``storage.artifact_digest``). The store is the only cache across runs: a task finds its
+artifact there or computes it (Prefect's own caching, where a task has any, is keyed on the flow run)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import functools
 from dataclasses import dataclass, field
 
 from opt2vla import progress
-from opt2vla.provenance import code_version
+from opt2vla.provenance import stage_version
 from schemas.artifacts import ArtifactRef
 from storage import artifact_digest, find_artifact, open_store, write_artifact
 from storage.artifacts import ArtifactWriter
@@ -19,13 +19,12 @@ from storage.artifacts import ArtifactWriter
 @dataclass(frozen=True)
 class StageArtifact:
     stage: str
-    packages: tuple[str, ...]
     config: dict
     upstream: dict[str, str] = field(default_factory=dict)
 
     @functools.cached_property
     def code_version(self) -> str:
-        return code_version(*self.packages)
+        return stage_version(self.stage)
 
     @functools.cached_property
     def digest(self) -> str:

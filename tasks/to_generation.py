@@ -12,7 +12,6 @@ from prefect.artifacts import create_markdown_artifact
 from prefect.cache_policies import NO_CACHE
 
 from opt2vla.control.references import ReferenceLibrary
-from opt2vla.provenance import TO_GENERATION_PACKAGES
 from opt2vla.trajopt.library import Case, case_groups, solve_group, summary_stats, tables
 from opt2vla.trajopt.report import markdown_summary, plot_library
 from opt2vla.trajopt.solve import Trajectory
@@ -26,7 +25,7 @@ STAGE = "to_generation"
 
 
 def library_artifact(config: ToGenerationConfig) -> StageArtifact:
-    return StageArtifact(STAGE, TO_GENERATION_PACKAGES, config.model_dump(mode="json"))
+    return StageArtifact(STAGE, config.model_dump(mode="json"))
 
 
 def existing_library(config: ToGenerationConfig, store_url: str) -> ArtifactRef | None:

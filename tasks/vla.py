@@ -9,7 +9,6 @@ from pathlib import Path
 
 from prefect import task
 
-from opt2vla.provenance import VLA_FEATURES_PACKAGES, VLA_TRAINING_PACKAGES
 from opt2vla.vla.features import decode_frames, load_features
 from opt2vla.vla.threads import torch_threads
 from schemas.artifacts import ArtifactRef
@@ -29,7 +28,7 @@ def _features_config(model: VlaModelConfig) -> dict:
 
 
 def features_artifact(release: dict, model: VlaModelConfig) -> StageArtifact:
-    return StageArtifact(FEATURES_STAGE, VLA_FEATURES_PACKAGES, _features_config(model), {"release": release["digest"]})
+    return StageArtifact(FEATURES_STAGE, _features_config(model), {"release": release["digest"]})
 
 
 def _training_config(variant: str, config: VlaTrainingConfig) -> dict:
@@ -37,7 +36,7 @@ def _training_config(variant: str, config: VlaTrainingConfig) -> dict:
 
 
 def training_artifact(variant: str, config: VlaTrainingConfig, release: dict, features: ArtifactRef) -> StageArtifact:
-    return StageArtifact(TRAINING_STAGE, VLA_TRAINING_PACKAGES, _training_config(variant, config),
+    return StageArtifact(TRAINING_STAGE, _training_config(variant, config),
                          {"release": release["digest"], FEATURES_STAGE: features.digest})
 
 

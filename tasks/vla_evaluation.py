@@ -29,7 +29,7 @@ from opt2vla.evaluation.closed_loop_report import (
 from opt2vla.evaluation.commanded_teacher import commanded_teacher_actor
 from opt2vla.evaluation.protocol import EpisodeScore, score_episode
 from opt2vla.evaluation.scenes import INFERENCE_SEED, SCENES_PER_SKILL, SIMULATOR_SEED, scene_set
-from opt2vla.provenance import _SCENES, code_version
+from opt2vla.provenance import stage_version
 from schemas.control import Variant
 from schemas.errors import ConfigError
 from schemas.presets import get_preset
@@ -55,13 +55,6 @@ def _planners(preset_name: str, store_url: str, release: dict, variants: list[st
     return planners, digests
 
 
-CLOSED_LOOP_PACKAGES = ("opt2vla.evaluation.closed_loop", "opt2vla.evaluation.protocol", "opt2vla.evaluation.scenes",
-                        "opt2vla.evaluation.force_tracking", "opt2vla.evaluation.commanded_teacher", "opt2vla.control",
-                        "opt2vla.sim", "opt2vla.rollouts", "opt2vla.dataset.mcap_log", "opt2vla.vla.samples",
-                        "schemas.control", "schemas.dataset", "schemas.vla", *_SCENES)
-"""The code every row runs: the closed loop and its scoring, the controllers' env, the simulator, the logs."""
-PLANNER_PACKAGES = (*CLOSED_LOOP_PACKAGES, "opt2vla.vla")
-"""A planner's row runs the planner's inference besides; the oracle rows' cached batches survive a planner change."""
 CACHE_DIR = "closed_loop_cache"
 DIAGNOSED_ROW = "C7"
 """The row whose force tracking over time is plotted (the paper's planner), else the first variant."""
@@ -73,6 +66,13 @@ MCAP_DIR = "mcap"
 """Per (row, skill, prompt) batch, its scored episodes, keyed by everything they depend on: a rerun resumes."""
 
 
+def batch_version(planner: bool) -> str:
+    """The version a cached batch is keyed by: the closed loop's, and for a planner's row the planner stage's too
+    (its inference runs in the loop), so a planner change reruns the planner rows and keeps the oracle rows."""
+    closed_loop = stage_version("closed_loop")
+    return f"{closed_loop}/{stage_version('vla_training')}" if planner else closed_loop
+
+
 def _score_from(record: dict) -> EpisodeScore:
     tuples = {k: tuple(tuple(w) for w in v) if k == "windows" else tuple(v) if isinstance(v, list) else v
               for k, v in record.items() if k != "joint"}
@@ -80,7 +80,7 @@ def _score_from(record: dict) -> EpisodeScore:
 
 
 def _cached_batch(cache: Path, key: dict, run: Callable[[], list[EpisodeScore]]) -> list[EpisodeScore]:
-    code = code_version(*(PLANNER_PACKAGES if key.get("planner") else CLOSED_LOOP_PACKAGES))
+    code = batch_version(planner=bool(key.get("planner")))
     path = cache / f"{artifact_digest('closed_loop', code, key, {})[:24]}.json"
     if path.is_file():
         return [_score_from(r) for r in json.loads(path.read_text())]

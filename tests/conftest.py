@@ -13,6 +13,7 @@ import opt2vla  # noqa: E402,F401  (chooses the OpenGL backend before mujoco is 
 
 torch.set_num_threads(1)
 
+import pyarrow as pa  # noqa: E402
 import pytest  # noqa: E402
 
 from opt2vla.control.references import ReferenceLibrary  # noqa: E402
@@ -23,9 +24,14 @@ from tests.storage.seaweed import s3_server  # noqa: E402,F401  (one SeaweedFS f
 
 
 @pytest.fixture(scope="session")
-def library() -> ReferenceLibrary:
-    """A small real reference library: two pickup trajectories (8 and 14 N) solved with whole-body TO."""
+def library_tables() -> tuple[pa.Table, pa.Table]:
+    """The knot and stats tables of two pickup trajectories (8 and 14 N) solved with whole-body TO."""
     cases = [Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), f) for f in (8.0, 14.0)]
-    knots, _ = tables(solve_group(cases, TrajOptConfig()))
-    return ReferenceLibrary(knots)
+    return tables(solve_group(cases, TrajOptConfig()))
+
+
+@pytest.fixture(scope="session")
+def library(library_tables) -> ReferenceLibrary:
+    """A small real reference library: ``library_tables``' two pickup trajectories."""
+    return ReferenceLibrary(library_tables[0])
 

@@ -115,7 +115,9 @@ def test_a_planner_code_change_reruns_the_planner_rows_and_keeps_the_oracle_rows
     oracle, planner = {"row": "oracle", "planner": None}, {"row": "C7", "planner": "digest-of-c7"}
     for key in (oracle, planner):
         evaluation._cached_batch(tmp_path, key, lambda: scores)
-    monkeypatch.setattr(evaluation, "PLANNER_PACKAGES", (*evaluation.PLANNER_PACKAGES, "schemas.presets"))
+    from opt2vla import provenance
+
+    monkeypatch.setitem(provenance.STAGE_VERSIONS, "vla_training", "vla_training-bumped")
 
     def must_not_run() -> list:
         raise AssertionError("an oracle batch ran again after a planner-only change")

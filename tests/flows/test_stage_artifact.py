@@ -5,13 +5,12 @@ from __future__ import annotations
 
 import pytest
 
-from opt2vla.provenance import RELEASE_PACKAGES
 from storage import artifact_digest
 from tasks.stage import StageArtifact
 
 
 def _artifact(config: dict, upstream: dict[str, str] | None = None) -> StageArtifact:
-    return StageArtifact("release", RELEASE_PACKAGES, config, upstream or {"rollouts/wipe/0": "a" * 64})
+    return StageArtifact("release", config, upstream or {"rollouts/wipe/0": "a" * 64})
 
 
 def test_the_digest_is_the_storage_digest_of_stage_code_config_and_upstream():
