@@ -24,10 +24,22 @@ ANNOTATION_KEY = "annotation.human.task_description"
 FORCE_BANDS: dict[str, tuple[float, float]] = {"gentle": (0.0, 7.0), "firm": (7.0, 14.0), "strong": (14.0, 20.0)}
 """Nominal training ranges in N, shared by all skills (upper bound inclusive for the last band)."""
 SCORING_BANDS: dict[str, tuple[float, float]] = {"gentle": (0.0, 9.0), "firm": (5.0, 16.0), "strong": (12.0, 22.0)}
+MEAN_FORCE_TOLERANCE_N = 5.0
+"""The scoring protocol's mean-force gate: an attempt's mean measured force within this of its mean issued force."""
 
 BAND_WORDS: dict[str, dict[str, str]] = {band: {"adverb": adverb, "adjective": band} for band, adverb in
                                         (("gentle", "gently"), ("firm", "firmly"), ("strong", "strongly"))}
 """The words a prompt template fills in for each band (``Skill.prompt_template``)."""
+
+
+def in_prompt_band(force_n: float, band: str) -> bool:
+    """The scoring bands gentle [0, 9], firm (5, 16], strong (12, 22] N: the nominal ranges widened by 2 N and
+    truncated at zero, so every band is open below except gentle, which is closed at 0."""
+    if band not in SCORING_BANDS:
+        raise ValueError(f"unknown prompt band {band!r} (allowed: {', '.join(SCORING_BANDS)})")
+    low, high = SCORING_BANDS[band]
+    above_low = force_n >= low if low == 0.0 else force_n > low
+    return bool(above_low and force_n <= high)
 
 
 def band_of(force_n: float) -> str:

@@ -9,8 +9,8 @@ from pathlib import Path
 import torch
 
 from opt2vla import progress
+from opt2vla.control.force_tracking import EVALUATION_RANDOMIZATION, evaluate_force_tracking
 from opt2vla.control.rollout import policy_actor, replay_actor, teacher_actor
-from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION, evaluate_force_tracking
 from opt2vla.evaluation.report import force_tracking_table, plot_force_distributions, plot_pickup_fits, table_markdown
 from schemas.artifacts import ArtifactRef
 from schemas.control import Randomization, Variant

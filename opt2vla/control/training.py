@@ -17,11 +17,11 @@ from rsl_rl.runners import OnPolicyRunner  # noqa: E402
 from tensordict import TensorDict  # noqa: E402
 
 from opt2vla.control.env import ForceTrackingEnv  # noqa: E402
+from opt2vla.control.force_tracking import evaluate_force_tracking  # noqa: E402
 from opt2vla.control.observations import OBS_GROUPS  # noqa: E402
 from opt2vla.control.references import ReferenceLibrary  # noqa: E402
-from opt2vla.evaluation.force_tracking import evaluate_force_tracking  # noqa: E402
-from opt2vla.evaluation.protocol import MEAN_FORCE_TOLERANCE_N  # noqa: E402
 from schemas.control import ControlEnvConfig, PPOSettings, Variant  # noqa: E402
+from schemas.dataset import MEAN_FORCE_TOLERANCE_N  # noqa: E402
 
 
 def runner_config(settings: PPOSettings) -> dict:

@@ -25,11 +25,11 @@ import torch
 from tensordict import TensorDict
 
 from opt2vla.control.env import ForceTrackingEnv
+from opt2vla.control.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.control.observations import LEAD_TIMES_S, actor_columns
 from opt2vla.control.references import ReferenceLibrary, ReferenceSample
 from opt2vla.control.rollout import Actor, run_first_episodes
 from opt2vla.dataset.mcap_log import ControlLog
-from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.evaluation.protocol import EpisodeTrace
 from opt2vla.geometry import quat_to_matrix
 from opt2vla.rollouts.recorder import (

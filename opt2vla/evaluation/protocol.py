@@ -16,7 +16,7 @@ import numpy as np
 
 from opt2vla.sim.batched import CONTROL_DT_S
 from opt2vla.skills.success import evaluated_hands, trace_success
-from schemas.dataset import SCORING_BANDS
+from schemas.dataset import MEAN_FORCE_TOLERANCE_N, in_prompt_band
 
 ACTIVE_FORCE_N = 0.5
 """A command is active while the maximum issued force over the evaluated hands exceeds this."""
@@ -24,7 +24,6 @@ WINDOW_START_S = 0.1
 """Active this long without a break opens a window."""
 WINDOW_END_S = 0.2
 """Inactive this long without a break closes it; shorter interruptions stay inside."""
-MEAN_FORCE_TOLERANCE_N = 5.0
 
 Window = tuple[int, int]
 Gate = Literal["task", "band", "mean_force"]
@@ -122,16 +121,6 @@ def attempt_intervals(windows: Sequence[Window], n_samples: int) -> tuple[Window
     """Each window's task attempt: from its start to the next window's start, the last one to the end."""
     starts = [start for start, _ in windows]
     return tuple(zip(starts, [*starts[1:], n_samples][: len(starts)], strict=True))
-
-
-def in_prompt_band(force_n: float, band: str) -> bool:
-    """The scoring bands gentle [0, 9], firm (5, 16], strong (12, 22] N: the nominal ranges widened by 2 N and
-    truncated at zero, so every band is open below except gentle, which is closed at 0."""
-    if band not in SCORING_BANDS:
-        raise ValueError(f"unknown prompt band {band!r} (allowed: {', '.join(SCORING_BANDS)})")
-    low, high = SCORING_BANDS[band]
-    above_low = force_n >= low if low == 0.0 else force_n > low
-    return bool(above_low and force_n <= high)
 
 
 def task_gate(trace: EpisodeTrace, windows: Sequence[Window]) -> bool:

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from opt2vla.evaluation.force_tracking import TARGET_FORCES_N, summarize  # noqa: E402
+from opt2vla.control.force_tracking import TARGET_FORCES_N, summarize  # noqa: E402
 from opt2vla.skills import get_skill  # noqa: E402
 
 PAPER_FCT_AVG_MAE_N = {"wipe": 1.7, "shelf_push": 4.2, "box_pickup": 0.9}

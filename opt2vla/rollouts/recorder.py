@@ -18,10 +18,10 @@ import numpy as np
 from PIL import Image
 
 from opt2vla.control.env import ForceTrackingEnv, in_base_frame
+from opt2vla.control.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.control.references import ReferenceLibrary, ReferenceSample
 from opt2vla.control.rollout import Actor, run_first_episodes
 from opt2vla.dataset.mcap_log import ControlLog
-from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.robot import g1_constants as g1
 from opt2vla.sim.batched import CONTROL_DT_S, BatchedSim, Sensing
 from opt2vla.sim.render import CameraRenderer

@@ -22,11 +22,11 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from opt2vla import progress  # noqa: E402
-from opt2vla.evaluation.protocol import in_prompt_band  # noqa: E402
 from opt2vla.skills.success import CONTACT_THRESHOLD_N, evaluated_hands  # noqa: E402
 from opt2vla.vla.features import ReleaseFeatures  # noqa: E402
 from opt2vla.vla.policy import Opt2VlaConfig, Opt2VlaPolicy  # noqa: E402
 from opt2vla.vla.samples import ReleaseTable, make_batch, split_episodes  # noqa: E402
+from schemas.dataset import in_prompt_band  # noqa: E402
 from schemas.vla import VlaTrainingConfig, variant_spec  # noqa: E402
 
 EE_DIMS = slice(0, 12)

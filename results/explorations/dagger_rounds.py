@@ -27,7 +27,7 @@ from opt2vla.control import teacher, training
 from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import run_first_episodes
-from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
+from opt2vla.control.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.robot import g1_constants
 from opt2vla.skills.success import CONTACT_THRESHOLD_N, evaluated_hands
 from opt2vla.skills.wipe import wipe_strokes

@@ -14,7 +14,7 @@ import sys
 import numpy as np
 
 from opt2vla.control.training import success_at_force_rate
-from opt2vla.evaluation.force_tracking import TARGET_FORCES_N
+from opt2vla.control.force_tracking import TARGET_FORCES_N
 
 
 def share(records: list[dict], key: str) -> str:

@@ -23,7 +23,7 @@ from opt2vla.control.observations import actor_columns
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.teacher import ARM_JOINTS
 from opt2vla.control.training import runner_config
-from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
+from opt2vla.control.force_tracking import EVALUATION_RANDOMIZATION
 from schemas.control import ControlEnvConfig, Variant
 from schemas.presets import get_preset
 from tasks.to_generation import existing_library, load_library

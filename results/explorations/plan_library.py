@@ -11,7 +11,7 @@ import pyarrow.parquet as pq
 from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import run_first_episodes
-from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
+from opt2vla.control.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.trajopt.library import case_groups, solve_group, tables
 from schemas.control import ControlEnvConfig, Variant
 

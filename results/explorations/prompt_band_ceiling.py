@@ -17,7 +17,8 @@ import pyarrow.parquet as pq
 
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.evaluation.closed_loop import INITIALIZATION_S, HorizonLibrary
-from opt2vla.evaluation.protocol import command_windows, in_prompt_band, window_mask
+from opt2vla.evaluation.protocol import command_windows, window_mask
+from schemas.dataset import in_prompt_band
 from opt2vla.evaluation.scenes import BANDS, scene_set
 from opt2vla.sim.batched import CONTROL_DT_S
 from opt2vla.skills import get_skill

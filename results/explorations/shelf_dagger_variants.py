@@ -36,7 +36,7 @@ from opt2vla.control import observations, teacher, training
 from opt2vla.control.observations import N_JOINTS, actor_columns
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import policy_actor
-from opt2vla.evaluation.force_tracking import evaluate_force_tracking
+from opt2vla.control.force_tracking import evaluate_force_tracking
 from opt2vla.robot import g1_constants as g1
 from schemas.control import PPOSettings, Variant
 from schemas.presets import get_preset

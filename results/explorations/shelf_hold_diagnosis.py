@@ -20,7 +20,7 @@ from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import policy_actor, run_first_episodes, sustained_window
 from opt2vla.control.teacher import ARM_JOINTS
-from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION, evaluation_trajectories
+from opt2vla.control.force_tracking import EVALUATION_RANDOMIZATION, evaluation_trajectories
 from opt2vla.sim.batched import CONTROL_DT_S
 from opt2vla.skills.shelf_push import WALL_CONTACT_GAP_M, wall_gap_m
 from schemas.control import ControlEnvConfig, Variant

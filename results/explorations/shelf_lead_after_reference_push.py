@@ -29,7 +29,7 @@ import torch
 import opt2vla.control.teacher as teacher_module
 from opt2vla.control.rollout import policy_actor
 from opt2vla.control.training import train_controller
-from opt2vla.evaluation.force_tracking import evaluate_force_tracking
+from opt2vla.control.force_tracking import evaluate_force_tracking
 from opt2vla.sim.batched import CONTROL_DT_S
 from schemas.control import Variant
 from schemas.presets import get_preset

@@ -34,7 +34,7 @@ import torch
 import opt2vla.control.teacher as teacher_module
 from opt2vla.control.rollout import policy_actor, teacher_actor
 from opt2vla.control.training import train_controller
-from opt2vla.evaluation.force_tracking import evaluate_force_tracking
+from opt2vla.control.force_tracking import evaluate_force_tracking
 from opt2vla.skills.shelf_push import wall_gap_m
 from schemas.control import Randomization, Variant
 from schemas.presets import get_preset

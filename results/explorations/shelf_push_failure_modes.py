@@ -13,7 +13,7 @@ import numpy as np
 
 from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.rollout import run_first_episodes, teacher_actor
-from opt2vla.evaluation.force_tracking import evaluation_trajectories
+from opt2vla.control.force_tracking import evaluation_trajectories
 from opt2vla.skills.shelf_push import wall_gap_m
 from schemas.control import ControlEnvConfig, Randomization, Variant
 from schemas.presets import get_preset

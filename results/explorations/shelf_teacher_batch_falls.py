@@ -13,7 +13,7 @@ import sys
 import numpy as np
 
 from opt2vla.control.rollout import teacher_actor
-from opt2vla.evaluation.force_tracking import evaluate_force_tracking
+from opt2vla.control.force_tracking import evaluate_force_tracking
 from schemas.control import Randomization, Variant
 from schemas.presets import get_preset
 from tasks.to_generation import existing_library, load_library

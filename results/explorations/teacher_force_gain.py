@@ -16,7 +16,7 @@ import pyarrow.parquet as pq
 from opt2vla.control import teacher
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import teacher_actor
-from opt2vla.evaluation.force_tracking import evaluate_force_tracking
+from opt2vla.control.force_tracking import evaluate_force_tracking
 from schemas.control import Variant
 
 

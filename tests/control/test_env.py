@@ -83,7 +83,7 @@ def test_the_to_command_with_torques_realizes_the_to_grip_and_the_kinematic_one_
     """The TO command as a PD set-point ``q_ref + u_ref / kp`` reproduces the TO's grip force in MuJoCo (8 and
     14 N) within 1 N; the TO joint positions alone miss each grip by more than 3 N (at 12 Hz arms: 4.9 of 8 N, 1.5
     of 14 N). This is why FCT's teacher feeds the TO torques forward."""
-    from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
+    from opt2vla.control.force_tracking import EVALUATION_RANDOMIZATION
     from opt2vla.sim.batched import CONTROL_DT_S
     from schemas.control import ControlEnvConfig
 
@@ -147,7 +147,7 @@ def test_the_last_sensing_of_an_ended_episode_is_not_overwritten_by_the_reset(li
 def test_joint_position_noise_is_drawn_per_environment(library):
     """Two environments on the same trajectory without reset noise see the same joints; the noise pushed into the
     joint-position history differs between them (one draw per environment, not one shared draw)."""
-    from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
+    from opt2vla.control.force_tracking import EVALUATION_RANDOMIZATION
     from schemas.control import ControlEnvConfig
 
     randomization = EVALUATION_RANDOMIZATION.model_copy(update={

@@ -9,12 +9,12 @@ import pytest
 import torch
 
 from opt2vla.control.env import ForceTrackingEnv, in_base_frame
+from opt2vla.control.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.control.observations import actor_columns
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import run_first_episodes, sustained_window, teacher_actor
 from opt2vla.control.teacher import ARM_JOINTS, PrivilegedTeacher, TeacherGains
 from opt2vla.control.training import DaggerData, collect_dagger_round
-from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.geometry import box_corners, quat_to_matrix
 from opt2vla.sim.batched import CONTROL_DT_S, N_ROBOT_QPOS
 from opt2vla.skills.box_pickup import BOX_HALF_M

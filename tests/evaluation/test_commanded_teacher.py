@@ -7,11 +7,11 @@ import numpy as np
 import torch
 
 from opt2vla.control.env import ForceTrackingEnv, in_base_frame
+from opt2vla.control.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.control.observations import actor_columns
 from opt2vla.control.rollout import teacher_actor
 from opt2vla.evaluation.closed_loop import run_closed_loop
 from opt2vla.evaluation.commanded_teacher import commanded_teacher_actor
-from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.evaluation.protocol import score_episode
 from opt2vla.sim.batched import CONTROL_DT_S
 from schemas.control import ControlEnvConfig, Variant

@@ -9,7 +9,6 @@ from opt2vla.evaluation.protocol import (
     TrackingErrors,
     attempt_intervals,
     command_windows,
-    in_prompt_band,
     overall_tracking_errors,
     score_episode,
     success_rates,
@@ -17,6 +16,7 @@ from opt2vla.evaluation.protocol import (
 )
 from opt2vla.skills.box_pickup import BOX_HALF_M, LIFT_CLEARANCE_M
 from opt2vla.skills.success import trace_success
+from schemas.dataset import in_prompt_band
 
 DT = 0.005
 TABLE_M = 0.7

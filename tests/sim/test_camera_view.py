@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from opt2vla.control.env import ForceTrackingEnv
+from opt2vla.control.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import run_first_episodes, teacher_actor
-from opt2vla.evaluation.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.sim.render import CameraRenderer, project_to_image
 from opt2vla.skills import get_skill
 from opt2vla.trajopt.library import Case, solve_group, tables
