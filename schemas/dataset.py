@@ -54,6 +54,11 @@ EE_NAMES = ("left_palm", "right_palm", "left_foot", "right_foot")
 EE_FRAME = "pelvis"
 """The frame of the dataset's end-effector positions."""
 EE_POSITION_NAMES = [f"{e}.{a}_in_{EE_FRAME}" for e in EE_NAMES for a in "xyz"]
+PALM_FORCE_VECTOR_NAMES = [f"{hand}_palm.force_{a}_world" for hand in ("left", "right") for a in "xyz"]
+"""``observation.palm_force_vec``: the contact force on each hand (what it touches pushes it with), world frame."""
+WRIST_WRENCH_NAMES = [f"{hand}_wrist.{q}" for hand in ("left", "right")
+                      for q in ("fx", "fy", "fz", "tx", "ty", "tz")]
+"""``observation.wrist_wrench``: each wrist's simulated 6-axis F/T sensor (N, N m), in the hand frame."""
 ACTION_PARTS: dict[str, list[str]] = {
     "ee_target": EE_POSITION_NAMES,
     "force_ref": ["left_palm.force_ref", "right_palm.force_ref"],
@@ -101,6 +106,8 @@ class FrameLayout:
             "action": vector([n for names in ACTION_PARTS.values() for n in names]),
             "observation.ee_pos": vector(EE_POSITION_NAMES),
             "observation.palm_force": vector(["left_palm.force", "right_palm.force"]),
+            "observation.palm_force_vec": vector(PALM_FORCE_VECTOR_NAMES),
+            "observation.wrist_wrench": vector(WRIST_WRENCH_NAMES),
             "observation.palm_contact": vector(["left_palm.contact", "right_palm.contact"]),
             "target_force_n": vector(["target_force_n"]),
         }

@@ -1,12 +1,12 @@
 """Do a release's formats describe the same episodes? For every episode, its row in ``meta/episodes.jsonl``, its
 LeRobot v3.0 frames (``lerobot/``), its GR00T v2.1 frames (``gr00t/``) and its MCAP log (``mcap/``, sampled at the
-frame timestamps) must agree on the prompt, the target force, the measured palm force, the force reference and the
-measured arm torques.
+frame timestamps) must agree on the prompt, the target force, the measured palm force, the force reference, the
+measured arm torques and, where the release has them, the palm force vectors and the wrist wrenches.
 
 Each format is read straight from its files (Parquet columns, MCAP JSON messages), not through the loaders that
 wrote them, so a writer that puts episodes in another order in one format is caught here. A format that is absent
-(a pull of some formats only) is skipped; ``meta/episodes.jsonl`` is the reference every other format is checked
-against.
+(a pull of some formats only) is skipped, as is a field that one of two formats lacks (releases before the force
+vectors); ``meta/episodes.jsonl`` is the reference every other format is checked against.
 """
 
 from __future__ import annotations
@@ -20,24 +20,27 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from mcap.reader import make_reader
 
-from opt2vla.dataset.mcap_log import LOG_EPOCH_NS, PALMS
+from opt2vla.dataset.mcap_log import LOG_EPOCH_NS, PALMS, WRISTS
 from opt2vla.dataset.mcap_metadata import read_episode_metadata
 from opt2vla.robot import g1_constants as g1
 from schemas.dataset import ACTION_PARTS
 
-FIELDS = ("prompt", "target_force_n", "palm_force", "force_ref", "arm_torque")
-"""What is compared, per episode and frame."""
+LABELS = ("prompt", "target_force_n")
+"""Compared per episode."""
+SIGNALS = ("palm_force", "force_ref", "arm_torque", "palm_force_vec", "wrist_wrench")
+"""Compared per frame."""
 ATOL, RTOL = 1e-4, 1e-5
 """Float tolerance: the Parquet columns are float32 copies of the MCAP's float64 values."""
 _FORCE_REF = slice(sum(len(v) for k, v in ACTION_PARTS.items() if k != "force_ref"), None)
 _ARM_TORQUE = slice(-len(g1.ARM_JOINT_NAMES), None)
-_PARQUET_COLUMNS = ["episode_index", "timestamp", "task_index", "observation.state", "action",
-                    "observation.palm_force", "target_force_n"]
+_PARQUET_VECTORS = ("observation.state", "action", "observation.palm_force", "target_force_n",
+                    "observation.palm_force_vec", "observation.wrist_wrench")
+_MCAP_TOPICS = ("/palm_force", "/joint_states", "/contact_force", "/wrist_wrench")
 _ARM_JOINTS = [g1.JOINT_NAMES.index(name) for name in g1.ARM_JOINT_NAMES]
 
 Frames = dict[str, object]
 """One episode in one format: ``prompt`` (str), ``target_force_n`` (float), ``t_ms`` (F,) frame times in whole
-milliseconds, and (F, k) arrays ``palm_force``, ``force_ref``, ``arm_torque``."""
+milliseconds, and an (F, k) array per ``SIGNALS`` name the format holds."""
 
 
 def cross_check_release(root: Path) -> list[str]:
@@ -61,7 +64,7 @@ def cross_check_release(root: Path) -> list[str]:
             problems.append(f"{name} holds episodes {_span(sorted(episodes))}, meta/episodes.jsonl "
                             f"{_span(list(range(len(rows))))}")
     for i, row in enumerate(rows):
-        labels = {"prompt": row.get("prompt"), "target_force_n": row.get("target_force_n")}
+        labels = {key: row.get(key) for key in LABELS}
         present = {name: episodes[i] for name, episodes in formats.items() if i in episodes}
         for name, frames in present.items():
             problems += [f"episode {i}: {name} {key} {frames[key]!r} != meta/episodes.jsonl {want!r}"
@@ -86,7 +89,7 @@ def _compare_frames(episode: int, present: dict[str, Frames]) -> list[str]:
         if len(shared) < min(len(a["t_ms"]), len(b["t_ms"])):  # every 50 Hz frame is also a 200 Hz log row
             problems.append(f"episode {episode}: {names[0]} has {len(a['t_ms'])} frames, {other} "
                             f"{len(b['t_ms'])}, {len(shared)} at the same times")
-        for key in FIELDS[2:]:
+        for key in (k for k in SIGNALS if k in a and k in b):
             diff = np.abs(np.asarray(a[key])[ia] - np.asarray(b[key])[ib])
             bad = diff > ATOL + RTOL * np.abs(np.asarray(b[key])[ib])
             if bad.any():
@@ -102,14 +105,14 @@ def _parquet_episodes(root: Path) -> Iterator[tuple[int, Frames]]:
     files = sorted((root / "data").rglob("*.parquet"))
     if not files:
         return
-    table = pa.concat_tables([pq.read_table(f, columns=_PARQUET_COLUMNS) for f in files])
+    table = pa.concat_tables([pq.read_table(f) for f in files])
     columns = {name: table.column(name).to_numpy() for name in ("episode_index", "timestamp", "task_index")}
     vectors = {name: np.asarray(table.column(name).to_pylist(), dtype=float).reshape(table.num_rows, -1)
-               for name in ("observation.state", "action", "observation.palm_force", "target_force_n")}
+               for name in _PARQUET_VECTORS if name in table.column_names}
     for episode in np.unique(columns["episode_index"]):
         rows = np.flatnonzero(columns["episode_index"] == episode)
         rows = rows[np.argsort(columns["timestamp"][rows], kind="stable")]
-        yield int(episode), {
+        frames = {
             "prompt": tasks.get(int(columns["task_index"][rows[0]])),
             "target_force_n": float(vectors["target_force_n"][rows[0], 0]),
             "t_ms": np.round(columns["timestamp"][rows] * 1000).astype(int),
@@ -117,6 +120,10 @@ def _parquet_episodes(root: Path) -> Iterator[tuple[int, Frames]]:
             "force_ref": vectors["action"][rows][:, _FORCE_REF],
             "arm_torque": vectors["observation.state"][rows][:, _ARM_TORQUE],
         }
+        for key in ("palm_force_vec", "wrist_wrench"):
+            if f"observation.{key}" in vectors:
+                frames[key] = vectors[f"observation.{key}"][rows]
+        yield int(episode), frames
 
 
 def _tasks(root: Path) -> dict[int, str]:
@@ -135,24 +142,32 @@ def _mcap_files(folder: Path) -> Iterator[tuple[int, Path]]:
 
 
 def _mcap_episode(path: Path) -> Frames:
-    """An episode MCAP's labels (its metadata) and its 200 Hz ``/palm_force`` and ``/joint_states`` rows."""
+    """An episode MCAP's labels (its metadata) and its 200 Hz force and joint rows (``_MCAP_TOPICS``)."""
     labels = read_episode_metadata(path)
-    times: dict[str, list[int]] = {"/palm_force": [], "/joint_states": []}
-    values: dict[str, list] = {"/palm_force": [], "/joint_states": []}
+    rows: dict[str, list] = {topic: [] for topic in _MCAP_TOPICS}
     with open(path, "rb") as stream:
-        for _, channel, message in make_reader(stream).iter_messages(topics=list(times)):
-            body = json.loads(message.data)
-            times[channel.topic].append(round((message.log_time - LOG_EPOCH_NS) / 1e6))
-            if channel.topic == "/palm_force":
-                values[channel.topic].append([[body[p][kind] for p in PALMS] for kind in ("measured", "reference")])
-            else:
-                values[channel.topic].append(np.asarray(body["effort"])[_ARM_JOINTS])
-    if times["/palm_force"] != times["/joint_states"]:
-        raise ValueError(f"{path}: /palm_force and /joint_states are logged at different times")
-    forces = np.asarray(values["/palm_force"], dtype=float).reshape(-1, 2, len(PALMS))
-    return {"prompt": labels.get("prompt"), "target_force_n": labels.get("target_force_n"),
-            "t_ms": np.asarray(times["/palm_force"], dtype=int), "palm_force": forces[:, 0],
-            "force_ref": forces[:, 1], "arm_torque": np.asarray(values["/joint_states"], dtype=float)}
+        for _, channel, message in make_reader(stream).iter_messages(topics=list(_MCAP_TOPICS)):
+            rows[channel.topic].append((round((message.log_time - LOG_EPOCH_NS) / 1e6), json.loads(message.data)))
+    t_ms = [t for t, _ in rows["/palm_force"]]
+    if any(rows[topic] and [t for t, _ in rows[topic]] != t_ms for topic in _MCAP_TOPICS):
+        raise ValueError(f"{path}: the topics {', '.join(_MCAP_TOPICS)} are logged at different times")
+    bodies = {topic: [body for _, body in rows[topic]] for topic in _MCAP_TOPICS}
+    frames = {"prompt": labels.get("prompt"), "target_force_n": labels.get("target_force_n"),
+              "t_ms": np.asarray(t_ms, dtype=int),
+              "palm_force": _mcap_array(bodies["/palm_force"], lambda b: [b[p]["measured"] for p in PALMS]),
+              "force_ref": _mcap_array(bodies["/palm_force"], lambda b: [b[p]["reference"] for p in PALMS]),
+              "arm_torque": _mcap_array(bodies["/joint_states"], lambda b: np.asarray(b["effort"])[_ARM_JOINTS])}
+    if bodies["/contact_force"]:
+        frames["palm_force_vec"] = _mcap_array(bodies["/contact_force"],
+                                               lambda b: [b[p][a] for p in PALMS for a in "xyz"])
+    if bodies["/wrist_wrench"]:
+        frames["wrist_wrench"] = _mcap_array(bodies["/wrist_wrench"], lambda b: [
+            b[w][kind][a] for w in WRISTS for kind in ("force", "torque") for a in "xyz"])
+    return frames
+
+
+def _mcap_array(bodies: list[dict], values) -> np.ndarray:
+    return np.asarray([values(body) for body in bodies], dtype=float).reshape(len(bodies), -1)
 
 
 def _span(indices: list[int]) -> str:

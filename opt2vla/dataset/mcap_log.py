@@ -45,7 +45,9 @@ from opt2vla.dataset.camera_frame import CameraMount, chest_camera_mount
 EE_NAMES = ("left_palm", "right_palm", "left_foot", "right_foot")
 """Order of the end-effector axis of ``ee_target`` / ``ee_pos``."""
 PALMS = ("left_palm", "right_palm")
-"""Order of the force axis of ``force_ref`` / ``palm_force``."""
+"""Order of the force axis of ``force_ref`` / ``palm_force`` / ``palm_force_vec``."""
+WRISTS = ("left_wrist", "right_wrist")
+"""Order of the wrist axis of ``wrist_wrench``."""
 TARGETS_EVERY = 4
 """``/targets`` goes out every 4th control step: 50 Hz at 200 Hz control is plenty for spheres."""
 TARGET_DIAMETER_M = 0.05
@@ -73,6 +75,8 @@ class ControlLog:
     ee_pos: np.ndarray  # (T, 4, 3) measured end-effector positions
     force_ref: np.ndarray  # (T, 2) commanded palm normal forces N, PALMS order
     palm_force: np.ndarray  # (T, 2) measured palm normal forces N
+    palm_force_vec: np.ndarray  # (T, 2, 3) measured contact force on each hand N, world frame
+    wrist_wrench: np.ndarray  # (T, 2, 6) wrist F/T sensors: force N and torque N m, hand frame
     body_names: tuple[str, ...]  # B robot bodies
     body_pos: np.ndarray  # (T, B, 3) world positions
     body_quat: np.ndarray  # (T, B, 4) world orientations w, x, y, z
@@ -111,6 +115,17 @@ _JSON_CHANNELS: dict[str, tuple[str, dict[str, Any]]] = {
         ),
     ),
     "/palm_force": ("opt2vla.PalmForce", _object_schema(**{name: _MEASURED_REFERENCE for name in PALMS})),
+    "/contact_force": (
+        "opt2vla.ContactForce",
+        _object_schema(frame_id={"type": "string", "const": WORLD_FRAME},
+                       **{name: {**_XYZ, "description": "force on the hand (N)"} for name in PALMS}),
+    ),
+    "/wrist_wrench": (
+        "opt2vla.WristWrench",
+        _object_schema(**{name: {"type": "object", "properties": {"force": _XYZ, "torque": _XYZ},
+                                 "description": "F/T sensor at the wrist: force (N), torque (N m), hand frame"}
+                          for name in WRISTS}),
+    ),
 }
 _PROTO_CHANNELS: dict[str, type] = {
     "/camera/chest": CompressedImage,
@@ -135,6 +150,8 @@ def _validate(log: ControlLog, camera_jpegs: list[tuple[float, bytes]]) -> None:
         "ee_pos": (steps, len(EE_NAMES), 3),
         "force_ref": (steps, len(PALMS)),
         "palm_force": (steps, len(PALMS)),
+        "palm_force_vec": (steps, len(PALMS), 3),
+        "wrist_wrench": (steps, len(WRISTS), 6),
         "body_pos": (steps, bodies, 3),
         "body_quat": (steps, bodies, 4),
     }
@@ -183,6 +200,7 @@ def _messages(log: ControlLog, camera_jpegs: list[tuple[float, bytes]]) -> list[
     pos, vel, tau = _floats(log.joint_pos), _floats(log.joint_vel), _floats(log.joint_torque)
     ee_target, ee_pos = _floats(log.ee_target), _floats(log.ee_pos)
     force_ref, palm_force = _floats(log.force_ref), _floats(log.palm_force)
+    palm_force_vec, wrist_wrench = _floats(log.palm_force_vec), _floats(log.wrist_wrench)
     body_pos, body_quat = _floats(log.body_pos), _floats(log.body_quat)
     ee_frames = [(f"target_{name}", f"measured_{name}") for name in EE_NAMES]
     camera = log.camera
@@ -202,6 +220,12 @@ def _messages(log: ControlLog, camera_jpegs: list[tuple[float, bytes]]) -> list[
             name: {"measured": m, "reference": r} for name, m, r in zip(PALMS, palm_force[k], force_ref[k], strict=True)
         }
         out.append((ns, "/palm_force", _json(ns, forces)))
+        contact = {name: dict(zip("xyz", f, strict=True)) for name, f in zip(PALMS, palm_force_vec[k], strict=True)}
+        out.append((ns, "/contact_force", _json(ns, {"frame_id": WORLD_FRAME, **contact})))
+        wrenches = {name: {"force": dict(zip("xyz", w[:3], strict=True)),
+                           "torque": dict(zip("xyz", w[3:], strict=True))}
+                    for name, w in zip(WRISTS, wrist_wrench[k], strict=True)}
+        out.append((ns, "/wrist_wrench", _json(ns, wrenches)))
 
         stamp = _stamp(ns)
         transforms = [

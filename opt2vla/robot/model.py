@@ -7,8 +7,12 @@ Edits made at load time (the wheel's files are never copied or changed):
   evaluated inside every physics step and clipped to the joints' ``actuatorfrcrange`` torque limits;
 * a box collider per rubber hand (the hands are visual meshes only), sized to the mesh, and sites on the palm and on
   the back of the hand whose +z axes are those faces' outward normals;
-* per-palm contact-normal-force sensing: a contact sensor on each hand collider reporting the contact-frame force of
-  up to ``PALM_CONTACT_SLOTS`` contacts; the normal components summed are the palm force;
+* per-palm contact-force sensing: a contact sensor on each hand collider reporting the contact-frame force and the
+  contact frame (normal, first tangent) of up to ``PALM_CONTACT_SLOTS`` contacts; the normal components summed are
+  the palm force, the forces rotated to the world frame and summed its 3-vector;
+* a simulated 6-axis force/torque sensor at each wrist: MuJoCo force and torque sensors at a site on the hand
+  body's origin (the wrist yaw joint), measuring what the forearm exerts on the hand, in that site's frame (the
+  hand body's), hand weight and inertia included as in an uncompensated F/T sensor;
 * a 320x240 chest camera on the torso looking at the workspace in front of the robot;
 * joint-torque sensors on the 29 joints and end-effector position sensors on both palms and feet;
 * a ``home`` keyframe at the default standing pose.
@@ -62,6 +66,28 @@ def hand_geom_name(side: str) -> str:
 
 def palm_force_sensor_name(side: str) -> str:
     return f"{side}_palm_contact"
+
+
+PALM_CONTACT_FIELDS = (mujoco.mjtConDataField.mjCONDATA_FORCE, mujoco.mjtConDataField.mjCONDATA_NORMAL,
+                       mujoco.mjtConDataField.mjCONDATA_TANGENT)
+"""Per contact slot: force (normal, tangent 1, tangent 2; contact frame), normal (world), tangent 1 (world)."""
+PALM_CONTACT_SLOT_SIZE = 3 * len(PALM_CONTACT_FIELDS)
+
+
+def palm_contact_slots(values: np.ndarray) -> np.ndarray:
+    """A palm contact sensor's readings (..., ``PALM_CONTACT_SLOTS`` * 9) as (..., slots, 9): per contact its
+    ``PALM_CONTACT_FIELDS``; the palm's normal force is ``slots[..., 0].sum(-1)``; empty slots are zeros."""
+    values = np.asarray(values)
+    return values.reshape(*values.shape[:-1], PALM_CONTACT_SLOTS, PALM_CONTACT_SLOT_SIZE)
+
+
+def wrist_site_name(side: str) -> str:
+    return f"{side}_wrist_ft"
+
+
+def wrist_sensor_names(side: str) -> tuple[str, str]:
+    """The (force, torque) sensor names of a wrist's F/T sensor."""
+    return f"{side}_wrist_force", f"{side}_wrist_torque"
 
 
 def joint_torque_sensor_name(joint: str) -> str:
@@ -157,8 +183,12 @@ def _add_sensors(spec: mujoco.MjSpec) -> None:
             type=mujoco.mjtSensor.mjSENS_CONTACT,
             objtype=mujoco.mjtObj.mjOBJ_GEOM,
             objname=hand_geom_name(side),
-            intprm=[1 << int(mujoco.mjtConDataField.mjCONDATA_FORCE), 2, PALM_CONTACT_SLOTS],  # reduce=maxforce
+            intprm=[sum(1 << int(f) for f in PALM_CONTACT_FIELDS), 2, PALM_CONTACT_SLOTS],  # reduce=maxforce
         )
+        spec.body(g1.HAND_BODIES[side]).add_site(name=wrist_site_name(side), size=[0.005, 0.005, 0.005], group=4)
+        force, torque = wrist_sensor_names(side)
+        for name, kind in ((force, mujoco.mjtSensor.mjSENS_FORCE), (torque, mujoco.mjtSensor.mjSENS_TORQUE)):
+            spec.add_sensor(name=name, type=kind, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=wrist_site_name(side))
     for joint in g1.JOINT_NAMES:
         spec.add_sensor(
             name=joint_torque_sensor_name(joint),

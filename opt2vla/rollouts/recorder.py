@@ -92,10 +92,11 @@ def state_vector(s: Sensing) -> np.ndarray:
 
 def log_row(s: Sensing, e: int, data: mujoco.MjData, bodies: np.ndarray, t_s: float, ee_target: np.ndarray,
             force_ref: np.ndarray) -> dict[str, np.ndarray | float]:
-    """Simulation ``e``'s 200 Hz log row (``data`` refreshed to its state), with the commanded targets (world) and
-    palm forces of this step."""
+    """Simulation ``e``'s 200 Hz log row (``data`` refreshed to its state), with the commanded targets (world), the
+    palm forces and the wrist wrenches of this step."""
     return {"t_s": t_s, "joint_pos": s.joint_pos[e], "joint_vel": s.joint_vel[e], "joint_torque": s.joint_torque[e],
             "ee_target": ee_target, "ee_pos": s.ee_pos[e], "force_ref": force_ref, "palm_force": s.palm_force[e],
+            "palm_force_vec": s.palm_force_vec[e], "wrist_wrench": s.wrist_wrench[e],
             "body_pos": data.xpos[bodies].copy(), "body_quat": data.xquat[bodies].copy()}
 
 
@@ -105,7 +106,8 @@ def control_log(rows: dict[str, list], model: mujoco.MjModel, bodies: np.ndarray
     return ControlLog(
         t_s=log["t_s"], joint_names=g1.JOINT_NAMES, joint_pos=log["joint_pos"], joint_vel=log["joint_vel"],
         joint_torque=log["joint_torque"], ee_target=log["ee_target"], ee_pos=log["ee_pos"],
-        force_ref=log["force_ref"], palm_force=log["palm_force"],
+        force_ref=log["force_ref"], palm_force=log["palm_force"], palm_force_vec=log["palm_force_vec"],
+        wrist_wrench=log["wrist_wrench"],
         body_names=tuple(model.body(int(b)).name for b in bodies), body_pos=log["body_pos"],
         body_quat=log["body_quat"])
 
@@ -193,6 +195,8 @@ def _capture(views: SimulationViews, s: Sensing, ref, t_s: float, which: np.ndar
             "action": np.concatenate([ee_target_local[e], ref.contact_force_n[e]]),
             "observation.ee_pos": ee_local[e],
             "observation.palm_force": s.palm_force[e],
+            "observation.palm_force_vec": s.palm_force_vec[e].ravel(),
+            "observation.wrist_wrench": s.wrist_wrench[e].ravel(),
             "observation.palm_contact": (s.palm_force[e] > CONTACT_THRESHOLD_N).astype(float),
             "target_force_n": np.array([target_force_n[e]]),
         }

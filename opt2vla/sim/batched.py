@@ -68,6 +68,8 @@ class Sensing:
     joint_torque: np.ndarray  # (N, 29) applied actuator torque, after clipping
     arm_torque: np.ndarray  # (N, 14)
     palm_force: np.ndarray  # (N, 2) left, right: summed contact normal force (N)
+    palm_force_vec: np.ndarray  # (N, 2, 3) left, right: summed contact force on the hand, world frame (N)
+    wrist_wrench: np.ndarray  # (N, 2, 6) left, right: force (N) and torque (N m) of the wrist F/T sensors, hand frame
     ee_pos: np.ndarray  # (N, 4, 3) left palm, right palm, left foot, right foot
 
     @classmethod
@@ -123,6 +125,7 @@ class BatchedSim:
         self._torque = _sensor_slice_range(m, [robot.joint_torque_sensor_name(j) for j in g1.JOINT_NAMES])
         self._ee = _sensor_slice_range(m, [robot.ee_pos_sensor_name(s) for s in g1.END_EFFECTOR_SITES])
         self._palm = [_sensor_slice(m, robot.palm_force_sensor_name(side)) for side in g1.HANDS]
+        self._wrist = _sensor_slice_range(m, [n for side in g1.HANDS for n in robot.wrist_sensor_names(side)])
         self.reset()
 
     def _shard_of(self, env: int) -> _Shard:
@@ -255,7 +258,8 @@ class BatchedSim:
         qpos, qvel, sensors = self._gather("qpos", ids), self._gather("qvel", ids), self._gather("sensordata", ids)
         n = qpos.shape[0]
         rot_t = np.swapaxes(quat_to_matrix(qpos[:, 3:7]), 1, 2)
-        palm = np.stack([sensors[:, s].reshape(n, -1, 3)[:, :, 0].sum(axis=1) for s in self._palm], 1)
+        contacts = [robot.palm_contact_slots(sensors[:, s]) for s in self._palm]
+        palm = np.stack([c[:, :, 0].sum(axis=1) for c in contacts], 1)
         torque = sensors[:, self._torque]
         return Sensing(
             time_s=self._gather("time", ids),
@@ -269,6 +273,8 @@ class BatchedSim:
             joint_torque=torque,
             arm_torque=torque[:, ARM_JOINT_IDS],
             palm_force=palm,
+            palm_force_vec=np.stack([contact_force_world(c) for c in contacts], 1),
+            wrist_wrench=sensors[:, self._wrist].reshape(n, 2, 6),
             ee_pos=sensors[:, self._ee].reshape(n, 4, 3),
         )
 
@@ -304,6 +310,18 @@ class BatchedSim:
         shard.batch.get_data(env - shard.first, data)
         mujoco.mj_forward(model, data)
         return data
+
+
+SENSOR_NORMAL_SIGN = -1.0
+"""A contact sensor's normal points from its own geom (the hand) to the other: the force on the hand is against it."""
+
+
+def contact_force_world(slots: np.ndarray) -> np.ndarray:
+    """The summed world-frame contact force of a palm contact sensor's slots (..., slots, 9: contact-frame force,
+    normal, first tangent; ``robot.PALM_CONTACT_FIELDS``), as the force on the hand; empty slots are zeros."""
+    force, normal, tangent = slots[..., 0:3], slots[..., 3:6], slots[..., 6:9]
+    frame = np.stack([normal, tangent, np.cross(normal, tangent)], -2)  # rows: the contact frame's axes
+    return SENSOR_NORMAL_SIGN * np.einsum("...i,...ij->...j", force, frame).sum(axis=-2)
 
 
 def _sensor_slice_range(model: mujoco.MjModel, names: Sequence[str]) -> np.ndarray:

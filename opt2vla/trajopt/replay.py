@@ -46,7 +46,7 @@ def replay(skill: str, scene, trajectory: Trajectory) -> Replay:
         data.ctrl[:] = joints + torque / kp
         for _ in range(SUBSTEPS):
             mujoco.mj_step(model, data)
-        forces.append([data.sensordata[s.adr[0]: s.adr[0] + s.dim[0]].reshape(-1, 3)[:, 0].sum()
+        forces.append([robot.palm_contact_slots(data.sensordata[s.adr[0]: s.adr[0] + s.dim[0]])[:, 0].sum()
                        for s in palm_sensors])
         refs.append([np.interp(t, trajectory.t_s, trajectory.hand_force_ref_n[:, i]) for i in range(2)])
         palms.append([data.site(f"{s}_palm").xpos.copy() for s in ("left", "right")])

@@ -18,6 +18,7 @@ def _frames(n: int, seed: int) -> dict[str, np.ndarray]:
     return {"image": image, "observation.state": rng.normal(size=(n, 78)), "action": rng.normal(size=(n, 14)),
             "observation.ee_pos": rng.normal(size=(n, 12)), "observation.palm_force": rng.uniform(0, 20, (n, 2)),
             "observation.palm_contact": rng.integers(0, 2, (n, 2)).astype(float),
+            "observation.palm_force_vec": rng.normal(size=(n, 6)), "observation.wrist_wrench": rng.normal(size=(n, 12)),
             "target_force_n": np.full((n, 1), 5.0)}
 
 

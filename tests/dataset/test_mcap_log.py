@@ -46,6 +46,8 @@ def _log() -> ControlLog:
         ee_pos=rng.normal(size=(STEPS, 4, 3)),
         force_ref=rng.uniform(0, 20, size=(STEPS, 2)),
         palm_force=rng.uniform(0, 20, size=(STEPS, 2)),
+        palm_force_vec=rng.normal(size=(STEPS, 2, 3)),
+        wrist_wrench=rng.normal(size=(STEPS, 2, 6)),
         body_names=BODIES,
         body_pos=rng.normal(size=(STEPS, len(BODIES), 3)),
         body_quat=quat / np.linalg.norm(quat, axis=-1, keepdims=True),
@@ -89,11 +91,13 @@ def test_schemas_and_counts(episode):
         by_encoding[schema.encoding].add(schema.name)
     assert by_encoding["protobuf"] == {"foxglove.CompressedImage", "foxglove.FrameTransforms", "foxglove.SceneUpdate"}
     json_topics = {c.topic for c in summary.channels.values() if c.message_encoding == "json"}
-    assert json_topics == {"/joint_states", "/command", "/palm_force"}
+    assert json_topics == {"/joint_states", "/command", "/palm_force", "/contact_force", "/wrist_wrench"}
     assert read_topics(path) == {
         "/joint_states": STEPS,
         "/command": STEPS,
         "/palm_force": STEPS,
+        "/contact_force": STEPS,
+        "/wrist_wrench": STEPS,
         "/tf": STEPS,
         "/targets": STEPS // 4,
         "/camera/chest": FRAMES,
@@ -118,6 +122,13 @@ def test_json_channels_round_trip(episode):
 
     _, force = _json_messages(path, "/palm_force")[k]
     assert force["right_palm"] == {"measured": log.palm_force[k, 1], "reference": log.force_ref[k, 1]}
+
+    _, contact = _json_messages(path, "/contact_force")[k]
+    assert contact["frame_id"] == "world"
+    assert contact["left_palm"] == dict(zip("xyz", log.palm_force_vec[k, 0].tolist(), strict=True))
+    _, wrench = _json_messages(path, "/wrist_wrench")[k]
+    assert wrench["right_wrist"] == {"force": dict(zip("xyz", log.wrist_wrench[k, 1, :3].tolist(), strict=True)),
+                                     "torque": dict(zip("xyz", log.wrist_wrench[k, 1, 3:].tolist(), strict=True))}
 
 
 def test_tf_converts_quaternions_and_adds_ee_frames(episode):

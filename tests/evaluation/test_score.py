@@ -29,7 +29,8 @@ def write_log(path: Path, skill: str, target_n: float, reference_n: np.ndarray, 
     zeros = np.zeros((n, 1))
     log = ControlLog(t_s=np.arange(n) * DT, joint_names=("joint",), joint_pos=zeros, joint_vel=zeros,
                      joint_torque=zeros, ee_target=np.zeros((n, 4, 3)), ee_pos=np.zeros((n, 4, 3)),
-                     force_ref=reference_n, palm_force=measured_n, body_names=("pelvis",),
+                     force_ref=reference_n, palm_force=measured_n, palm_force_vec=np.zeros((n, 2, 3)),
+                     wrist_wrench=np.zeros((n, 2, 6)), body_names=("pelvis",),
                      body_pos=np.zeros((n, 1, 3)), body_quat=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1, 1)), camera=MOUNT)
     return write_episode_mcap(path, log, [], {"skill": skill, "target_force_n": target_n})
 

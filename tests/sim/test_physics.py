@@ -1,4 +1,5 @@
-"""Physics sanity: the G1 stands under PD, and the palm force sensing reads known loads."""
+"""Physics sanity: the G1 stands under PD, and the palm force sensing (normal force, world force vector) and the
+wrist F/T sensors read known loads."""
 
 import mujoco
 import numpy as np
@@ -6,7 +7,7 @@ import pytest
 
 from opt2vla.robot import g1_constants as g1
 from opt2vla.robot import model as robot
-from opt2vla.sim.batched import BatchedSim, ResetNoise
+from opt2vla.sim.batched import BatchedSim, ResetNoise, contact_force_world
 from opt2vla.skills import get_skill
 from tests.holding import holding_set_points
 
@@ -62,7 +63,8 @@ def _fixed_base_robot(side: str, palm_normal_world: np.ndarray, palm_point: np.n
 
 def _settle(spec: mujoco.MjSpec, seconds: float, each_step=None, palm_load_n: dict[str, float] | None = None
             ) -> tuple[mujoco.MjModel, mujoco.MjData, float]:
-    """Run and return the palm force reading averaged over the last 0.5 s. The set-points hold the default pose
+    """Run and return the palm readings of the last 0.5 s, per step and side: normal force, world force vector on
+    the hand, wrist force (sensor frame). The set-points hold the default pose
     with ``palm_load_n`` pressing down on the palms (``tests/holding.py``): the compliant arm would otherwise tilt
     the palm under a heavy load, and the box would rest partly on friction."""
     model = spec.compile()
@@ -70,6 +72,7 @@ def _settle(spec: mujoco.MjSpec, seconds: float, each_step=None, palm_load_n: di
     data.qpos[:29] = robot.default_qpos()[7:]
     data.ctrl[:] = holding_set_points(model, data, palm_load_n)
     sensors = {side: model.sensor(robot.palm_force_sensor_name(side)) for side in g1.HANDS}
+    wrists = {side: model.sensor(robot.wrist_sensor_names(side)[0]) for side in g1.HANDS}
     n_steps = int(seconds / model.opt.timestep)
     readings = []
     for k in range(n_steps):
@@ -77,8 +80,11 @@ def _settle(spec: mujoco.MjSpec, seconds: float, each_step=None, palm_load_n: di
             each_step(model, data)
         mujoco.mj_step(model, data)
         if k >= n_steps - 500:
-            readings.append({s: data.sensordata[sen.adr[0] : sen.adr[0] + sen.dim[0]].reshape(-1, 3)[:, 0].sum()
-                             for s, sen in sensors.items()})
+            slots = {s: robot.palm_contact_slots(data.sensordata[sen.adr[0]: sen.adr[0] + sen.dim[0]])
+                     for s, sen in sensors.items()}
+            readings.append({s: slots[s][:, 0].sum() for s in sensors}
+                            | {f"{s}_vec": contact_force_world(slots[s]) for s in sensors}
+                            | {f"{s}_wrist": data.sensordata[w.adr[0]: w.adr[0] + 3].copy() for s, w in wrists.items()})
     return model, data, readings
 
 
@@ -91,10 +97,16 @@ def test_box_resting_on_an_upturned_palm_reads_its_weight(mass_kg):
     box.add_freejoint()
     box.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[half] * 3, mass=mass_kg,
                  contype=robot.SCENE_COLLISION_BITS, conaffinity=robot.SCENE_COLLISION_BITS)
-    _, _, readings = _settle(spec, seconds=2.0, palm_load_n={"left": mass_kg * GRAVITY})
+    model, _, readings = _settle(spec, seconds=2.0, palm_load_n={"left": mass_kg * GRAVITY})
+    hand_kg = model.body_subtreemass[model.body(g1.HAND_BODIES["left"]).id]
     left = np.mean([r["left"] for r in readings])
     assert left == pytest.approx(mass_kg * GRAVITY, rel=0.02)
     assert np.mean([r["right"] for r in readings]) == 0.0
+    # the box pushes the palm straight down; the wrist sensor, like an uncompensated F/T sensor, carries box and hand
+    weight = mass_kg * GRAVITY
+    assert np.mean([r["left_vec"] for r in readings], 0) == pytest.approx([0.0, 0.0, -weight], abs=0.05 * weight)
+    wrist = np.linalg.norm(np.mean([r["left_wrist"] for r in readings], 0))
+    assert wrist == pytest.approx(weight + hand_kg * GRAVITY, rel=0.03)
 
 
 @pytest.mark.parametrize("force_n", [5.0, 15.0])
@@ -122,3 +134,4 @@ def test_palm_pressed_onto_a_table_by_a_known_force_reads_it(force_n):
 
     _, _, readings = _settle(spec, seconds=2.0, each_step=push)
     assert np.mean([r["right"] for r in readings]) == pytest.approx(force_n, rel=0.02)
+    assert np.mean([r["right_vec"] for r in readings], 0) == pytest.approx([0.0, 0.0, force_n], abs=0.03 * force_n)

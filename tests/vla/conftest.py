@@ -32,7 +32,8 @@ def _frames(n: int, seed: int, force: float) -> dict[str, np.ndarray]:
     action = np.concatenate([state[:, :12], np.full((n, 2), force)], axis=1)
     return {"image": image, "observation.state": state, "action": action,
             "observation.ee_pos": state[:, :12], "observation.palm_force": np.full((n, 2), force),
-            "observation.palm_contact": np.ones((n, 2)), "target_force_n": np.full((n, 1), force)}
+            "observation.palm_contact": np.ones((n, 2)), "observation.palm_force_vec": np.zeros((n, 6)),
+            "observation.wrist_wrench": np.zeros((n, 12)), "target_force_n": np.full((n, 1), force)}
 
 
 def write_release(root: Path, layout: FrameLayout = G1_LAYOUT) -> Path:
