@@ -38,7 +38,9 @@ def task_runner(cluster: str | None, store: str) -> TaskRunner:
     if cluster is None:
         from prefect.task_runners import ProcessPoolTaskRunner
 
-        return ProcessPoolTaskRunner(max_workers=LOCAL_WORKERS)
+        from flows.lifetime import die_with_parent
+
+        return ProcessPoolTaskRunner(max_workers=LOCAL_WORKERS, initializer=die_with_parent)
     check_cluster(cluster, store)
     from prefect_dask import DaskTaskRunner
 

@@ -12,7 +12,7 @@ from schemas.control import Variant
 from schemas.presets import get_preset
 from schemas.skills import SKILLS
 from tasks.fct_training import existing_controller
-from tasks.release import build_release
+from tasks.release import build_release, release_headline
 from tasks.to_generation import existing_library
 
 
@@ -34,5 +34,5 @@ def release(params: ReleaseParams = DEFAULT_RELEASE_PARAMS) -> dict:
                    for s in params.skills}
     record = build_release(preset.release, params.preset, preset.seed, shards, libraries, controllers,
                            params.store, params.version)
-    progress.step(f"released {record['name']}@{record['version']}: {record['summary']}")
+    progress.step(release_headline(record))
     return record

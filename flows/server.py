@@ -8,6 +8,7 @@ unset, points every process at it, and stops it afterwards.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import signal
 import socket
@@ -19,6 +20,8 @@ import urllib.error
 import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
+
+from flows.lifetime import die_with_parent
 
 STARTUP_TIMEOUT_S = 120.0
 
@@ -63,7 +66,7 @@ def prefect_server(home: Path, port: int | None = None, host: str = "127.0.0.1")
         server = subprocess.Popen(
             [str(Path(sys.executable).parent / "prefect"), "server", "start", "--host", host, "--port", str(port)],
             stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "PREFECT_UI_API_URL": url},
-            start_new_session=True,
+            start_new_session=True, preexec_fn=functools.partial(die_with_parent, os.getpid()),
         )
         try:
             deadline = time.monotonic() + STARTUP_TIMEOUT_S

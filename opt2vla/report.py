@@ -35,9 +35,9 @@ def write_report(store: ObjectStore, out: Path, results: Iterable[Path] = ()) ->
     """Write ``out/index.html`` (and its pictures under ``out``) for ``store`` and the evaluation folders
     ``results``; returns the page's path."""
     out.mkdir(parents=True, exist_ok=True)
-    markdown = MarkdownIt("commonmark").enable("table")
+    markdown = MarkdownIt("commonmark", {"html": False}).enable("table")  # cards are untrusted: HTML escaped
     body = [f"<h1>opt2vla factory report</h1><p>Store: <code>{html.escape(store.url)}</code></p>"]
-    releases = {r["digest"]: r for r in list_releases(store)}
+    releases = {r["digest"]: r for r in list_releases(store) if "problem" not in r}
     for stage, (title, page, pictures) in STAGES.items():
         manifests = list_artifacts(store, stage)
         body.append(f"<h2>{title} ({len(manifests)})</h2>")

@@ -6,7 +6,7 @@ import shutil
 from collections.abc import Iterator
 from pathlib import Path
 
-from storage.atomic import atomic_path, read_chunks, temp_name, write_chunks
+from storage.atomic import atomic_path, read_chunks, sweep_strays, temp_name, write_chunks
 from storage.commit import MANIFEST, Hashing, PendingArtifact, chunks_of
 from storage.errors import ArtifactExistsError, ObjectNotFoundError, StorageError
 from storage.keys import TEMP_MARKER, validate_key
@@ -45,6 +45,7 @@ class LocalStore(ObjectStore):
         target = self.path(pending.prefix)
         if (target / MANIFEST).is_file():
             raise ArtifactExistsError(f"artifact {pending.name} already exists in {self.url}")
+        sweep_strays(target.parent)  # what a killed commit of this stage left
         staging = target.parent / temp_name()
         staging.mkdir(parents=True)
         try:

@@ -16,10 +16,12 @@ from pathlib import Path
 from typing import Any
 
 from storage.artifacts import artifact_prefix, files_problem, find_artifact
-from storage.atomic import atomic_path, read_chunks, write_chunks
+from storage.atomic import atomic_path, read_chunks, sweep_strays, write_chunks
 from storage.commit import MANIFEST, file_entry
 from storage.errors import ArtifactCorruptError, ArtifactNotFoundError, StorageError
+from storage.keys import TEMP_MARKER
 from storage.paths import inside
+from storage.records import CorruptRecordError, parse_lines, parse_record
 from storage.store import ObjectStore
 
 RELEASES = "releases"
@@ -30,6 +32,8 @@ FORMATS: dict[str, tuple[str, ...]] = {"lerobot": ("lerobot/",), "gr00t": ("gr00
 SHARED_PREFIXES = ("README.md", "card/", "meta/", "provenance/")
 _NAME = re.compile(r"^[a-z0-9][a-z0-9_.-]{0,63}$")
 _NUMBERED = re.compile(r"v([0-9]+)")
+RECORD_KEYS = ("name", "version", "digest", "created", "summary")
+"""What every version record holds (`publish_release` writes them)."""
 
 
 class ReleaseError(StorageError):
@@ -43,6 +47,18 @@ def check_name(kind: str, value: str) -> str:
     return value
 
 
+def check_publish_version(version: str) -> str:
+    """`version` if a release may be published under it: a valid name, not ``latest`` (which ``NAME`` alone
+    means), and, when it starts with ``v`` and a non-letter, ``v<N>`` with N >= 1 (``v0``, ``v-1``, ``v01`` are
+    refused: they would sort beside the numbered versions `next_version` makes)."""
+    check_name("version", version)
+    if version == "latest" or (version[:1] == "v" and not version[1:2].isalpha()
+                               and not re.fullmatch(r"v[1-9][0-9]*", version)):
+        raise ReleaseError(f"version {version!r} cannot be published: use v<N> with N >= 1 (or leave it out for the "
+                           "next one), or a name other than 'latest'")
+    return version
+
+
 def _version_key(name: str, version: str) -> str:
     return f"{RELEASES}/{check_name('dataset name', name)}/versions/{check_name('version', version)}.json"
 
@@ -53,11 +69,10 @@ def _latest_key(name: str) -> str:
 
 def publish_release(store: ObjectStore, name: str, version: str, digest: str, summary: dict[str, Any]) -> dict:
     """Record ``name@version`` -> the release artifact ``digest`` and move ``latest`` to it."""
-    key = _version_key(name, version)
+    key = _version_key(name, check_publish_version(version))
     if store.exists(key):
-        existing = json.loads(store.get_bytes(key))
-        raise ReleaseError(f"release {name}@{version} already exists in {store.url} (artifact "
-                           f"{existing['digest'][:12]}); releases are immutable: publish a new version")
+        raise ReleaseError(f"release {name}@{version} already exists in {store.url}; releases are immutable: "
+                           "publish a new version")
     if find_artifact(store, RELEASE_STAGE, digest) is None:
         raise ArtifactNotFoundError(f"release artifact {digest} is not in {store.url}")
     record = {"name": name, "version": version, "digest": digest, "created": datetime.now(UTC).isoformat(),
@@ -74,17 +89,36 @@ def download_and_load(record: dict, store_url: str) -> tuple[str, str]:
             f"LeRobotDataset('opt2vla/{record['name']}', root='DIR/lerobot')")
 
 
+def _read_record(store: ObjectStore, key: str) -> dict:
+    record = parse_record(store.get_bytes(key), f"'{key}' in {store.url}", RECORD_KEYS)
+    if not isinstance(record["digest"], str) or not isinstance(record["summary"], dict):
+        raise CorruptRecordError(f"'{key}' in {store.url} has no digest string and summary object")
+    return record
+
+
 def list_releases(store: ObjectStore, name: str | None = None) -> list[dict]:
-    """Every version record (of one dataset, or all), oldest first, with ``latest`` marked."""
+    """Every version record (of one dataset, or all), oldest first, with ``latest`` marked. A record that cannot
+    be read does not hide the others: it is listed with its name and version (from its key) and ``problem``, the
+    one line saying what is wrong with it, and no digest."""
     records = []
     for key in store.list(f"{RELEASES}/{check_name('dataset name', name)}" if name else RELEASES):
         parts = key.split("/")
         if len(parts) == 4 and parts[2] == "versions" and parts[3].endswith(".json"):
-            records.append(json.loads(store.get_bytes(key)))
-    latest = {r["name"]: latest_version(store, r["name"]) for r in records}
+            try:
+                records.append(_read_record(store, key))
+            except CorruptRecordError as exc:
+                records.append({"name": parts[1], "version": parts[3].removesuffix(".json"), "created": "",
+                                "problem": str(exc)})
+    latest = {}
+    for dataset in {r["name"] for r in records}:
+        try:
+            latest[dataset] = latest_version(store, dataset)
+        except CorruptRecordError as exc:
+            latest[dataset] = None
+            records.append({"name": dataset, "version": "latest", "created": "", "problem": str(exc)})
     for r in records:
         r["latest"] = latest[r["name"]] == r["version"]
-    return sorted(records, key=lambda r: (r["name"], r["created"]))
+    return sorted(records, key=lambda r: (r["name"], str(r["created"])))
 
 
 def next_version(store: ObjectStore, name: str) -> str:
@@ -96,18 +130,41 @@ def next_version(store: ObjectStore, name: str) -> str:
 
 def latest_version(store: ObjectStore, name: str) -> str | None:
     key = _latest_key(name)
-    return json.loads(store.get_bytes(key))["version"] if store.exists(key) else None
+    if not store.exists(key):
+        return None
+    version = parse_record(store.get_bytes(key), f"'{key}' in {store.url}", ("version",))["version"]
+    return check_name("version", version) if isinstance(version, str) else check_name("version", str(version))
 
 
 def resolve_release(store: ObjectStore, spec: str) -> dict:
     """The version record of ``NAME`` (latest) or ``NAME@VERSION``."""
-    name, _, version = spec.partition("@")
+    name, at, version = spec.partition("@")
+    if at and not version:
+        raise ReleaseError(f"{spec!r} names no version: write NAME for the latest or NAME@VERSION")
     version = version or latest_version(store, name) or ""
     if not version or not store.exists(_version_key(name, version)):
         known = [r["version"] for r in list_releases(store, name)] if _NAME.fullmatch(name) else []
         raise ReleaseError(f"no release {spec!r} in {store.url}" + (
             f" (versions: {', '.join(known)})" if known else " (no versions of that dataset)"))
-    return json.loads(store.get_bytes(_version_key(name, version)))
+    return _read_record(store, _version_key(name, version))
+
+
+def read_release_file(store: ObjectStore, record: dict, manifest: dict, name: str) -> bytes:
+    """The release file ``name`` (e.g. ``meta/quality.json``), checked against its manifest entry."""
+    entry = manifest["files"].get(name)
+    if entry is None:
+        raise ArtifactCorruptError(f"release {record['name']}@{record['version']} has no file '{name}'")
+    raw = store.get_bytes(f"{artifact_prefix(RELEASE_STAGE, record['digest'])}/{name}")
+    if file_entry([raw]) != _sized(entry):
+        raise ArtifactCorruptError(f"file '{name}' of release {record['name']}@{record['version']} in {store.url} "
+                                   "does not match its manifest")
+    return raw
+
+
+def release_episodes(store: ObjectStore, record: dict, manifest: dict) -> list[dict]:
+    """The release's ``meta/episodes.jsonl`` rows, verified against the manifest."""
+    return parse_lines(read_release_file(store, record, manifest, "meta/episodes.jsonl"),
+                       f"meta/episodes.jsonl of {record['name']}@{record['version']}", ("skill", "band"))
 
 
 def release_manifest(store: ObjectStore, record: dict) -> dict:
@@ -132,10 +189,11 @@ def pull_release(store: ObjectStore, record: dict, dest: Path, formats: list[str
     counts of downloaded and kept (already intact) files."""
     manifest = release_manifest(store, record)
     files = selected_files(manifest, formats)
-    marker = {"name": record["name"], "version": record["version"], "digest": record["digest"]}
-    _check_destination(dest, marker)
+    marker = check_destination(dest, record)
     paths = {name: inside(dest, name) for name in files}  # every name checked before the first write
     dest.mkdir(parents=True, exist_ok=True)
+    for folder in {dest, *(path.parent for path in paths.values())}:
+        sweep_strays(folder)  # what an interrupted pull left
     write_chunks(dest / MARKER, [json.dumps(marker | {"formats": sorted(formats)}).encode()])
     prefix = artifact_prefix(RELEASE_STAGE, record["digest"])
     counts = {"downloaded": 0, "kept": 0}
@@ -165,15 +223,18 @@ def _sized(entry: dict) -> dict:
     return {"size": entry["size"], "sha256": entry["sha256"]}
 
 
-def _check_destination(dest: Path, marker: dict) -> None:
+def check_destination(dest: Path, record: dict) -> dict:
+    """Refuse a pull of ``record`` into ``dest`` that would mix datasets; returns the marker the pull writes."""
+    marker = {"name": record["name"], "version": record["version"], "digest": record["digest"]}
     if not dest.exists() or not any(dest.iterdir()):
-        return
+        return marker
     if not (dest / MARKER).is_file():
         raise ReleaseError(f"{dest} is not empty and holds no release: pull into an empty or new folder")
-    held = json.loads((dest / MARKER).read_text())
+    held = parse_record((dest / MARKER).read_bytes(), str(dest / MARKER), ("digest",))
     if held.get("digest") != marker["digest"]:
         raise ReleaseError(f"{dest} holds {held.get('name')}@{held.get('version')}, not {marker['name']}@"
                            f"{marker['version']}: refusing to overwrite a different dataset")
+    return marker
 
 
 def verify_release_dir(dest: Path) -> list[str]:
@@ -188,7 +249,8 @@ def verify_release_dir(dest: Path) -> list[str]:
     if problem:
         raise ArtifactCorruptError(f"{dest / MANIFEST} {problem}")
     paths = {name: inside(dest, name) for name in files}  # every name checked before the first file is read
-    problems = []
+    problems = [f"stray partial file '{path.relative_to(dest).as_posix()}' (an interrupted pull; the next pull of "
+                "this release removes it)" for path in sorted(dest.rglob(f"{TEMP_MARKER}*"))]
     for name, entry in sorted(files.items()):
         path = paths[name]
         if not path.is_file():

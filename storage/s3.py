@@ -35,6 +35,9 @@ from storage.keys import MAX_KEY_BYTES, validate_key, validate_prefix
 from storage.store import ObjectStore, validate_endpoint_url
 
 MIB = 1 << 20
+PROBE_TIMEOUT_S = 5.0
+"""`check` waits this long for the endpoint to connect and to answer, and tries twice: a server that accepts the
+connection but never answers fails in seconds, not after the transfers' long read timeout and five retries."""
 MIN_PART_BYTES = 5 * MIB  # S3's smallest multipart part (all but the last)
 _BUCKET = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{1,254}$")
 _NOT_FOUND = {"404", "NoSuchKey", "NotFound"}
@@ -99,11 +102,17 @@ class S3Store(ObjectStore):
             aws_secret_access_key=aws_secret_access_key,
             region_name=region,
         )
+        probe_config = config.merge(Config(connect_timeout=PROBE_TIMEOUT_S, read_timeout=PROBE_TIMEOUT_S,
+                                           retries={"total_max_attempts": 2, "mode": "standard"}))
         try:
             self._client = session.client("s3", endpoint_url=endpoint_url, config=config)
-        except ValueError as exc:  # e.g. a malformed AWS_ENDPOINT_URL_S3 in the environment
-            raise StorageError(f"cannot open S3 bucket '{bucket}': {self._one_line(str(exc))}") from None
-        self._endpoint = endpoint_url or self._client.meta.endpoint_url
+            self._probe = session.client("s3", endpoint_url=endpoint_url, config=probe_config)
+        except ValueError:  # e.g. a malformed AWS_ENDPOINT_URL_S3 in the environment (not echoed: it may hold keys)
+            raise StorageError(f"cannot open S3 bucket '{bucket}': the S3 endpoint URL (AWS_ENDPOINT_URL_S3 or "
+                               "AWS_ENDPOINT_URL in the environment) is malformed") from None
+        # Validated whatever its source (the argument, AWS_ENDPOINT_URL_S3, AWS_ENDPOINT_URL, a profile): a URL
+        # with user:secret@ is refused without being echoed, so no error message below can carry a secret.
+        self._endpoint = validate_endpoint_url(endpoint_url or self._client.meta.endpoint_url)
         self._transfer = TransferConfig(
             multipart_threshold=multipart_threshold_bytes,
             multipart_chunksize=multipart_chunksize_bytes,
@@ -135,7 +144,7 @@ class S3Store(ObjectStore):
         with `write`, also that the key may write under the prefix: a probe object is put there and removed (it has
         a temporary name, so listings skip it even if a key that may write but not delete leaves it behind)."""
         try:
-            self._client.head_bucket(Bucket=self._bucket)
+            self._probe.head_bucket(Bucket=self._bucket)
         except _BOTO_ERRORS as exc:
             raise self._translate(exc, None) from exc
         self._bucket_ok = True
@@ -300,6 +309,9 @@ class S3Store(ObjectStore):
                 f"no S3 credentials found for {self._endpoint}: pass an access key id and secret or set "
                 "AWS_ACCESS_KEY_ID and AWS_SECRET_ACCESS_KEY"
             )
+        if isinstance(cause, bexc.ReadTimeoutError):
+            return EndpointUnreachableError(f"S3 endpoint {self._endpoint} accepted the connection but did not "
+                                            "answer in time (is it an S3 server?)")
         if isinstance(cause, _UNREACHABLE):
             return EndpointUnreachableError(f"cannot reach S3 endpoint {self._endpoint}: {self._one_line(str(cause))}")
         return S3Error(f"S3 request for '{key or self.url}' failed on {where}: {self._one_line(str(exc))}")

@@ -224,6 +224,9 @@ def _open_s3_url(
 ) -> ObjectStore:
     from storage.s3 import S3Store
 
+    if "?" in rest or "#" in rest:  # not echoed past the '?': a query may carry a signature or a key
+        raise StorageError(f"S3 URL s3://{rest.split('?')[0].split('#')[0]}?... has a query or fragment; accepted "
+                           f"forms: {ACCEPTED_URLS}")
     bucket, _, prefix = rest.partition("/")
     if not bucket:
         raise StorageError(f"S3 URL {url!r} names no bucket; accepted forms: {ACCEPTED_URLS}")

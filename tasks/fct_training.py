@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import tempfile
 from pathlib import Path
 
 import onnx
@@ -13,6 +12,7 @@ from prefect.cache_policies import NO_CACHE
 from opt2vla.control.training import IMITATION_CURVES, selection_rank, train_controller
 from schemas.artifacts import ArtifactRef
 from schemas.control import PPOSettings, Variant
+from storage.atomic import scratch_folder
 from tasks.quiet import quiet_policy_export
 from tasks.stage import StageArtifact
 from tasks.to_generation import load_library
@@ -61,7 +61,7 @@ def train_fct_controller(skill: str, variant: Variant, settings: PPOSettings, li
     the training curves (PNG and JSON) and, in its manifest, the config and the library's digest."""
     quiet_policy_export()
     artifact = controller_artifact(skill, variant, settings, library)
-    with tempfile.TemporaryDirectory(prefix="fct_") as tmp:
+    with scratch_folder() as tmp:
         folder = Path(tmp)
         references = load_library(library)
         result = train_controller(skill, Variant(variant), references, settings, folder / "out", seed=seed)

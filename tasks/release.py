@@ -5,7 +5,6 @@ unchanged rebuild finds the release it already published instead of minting a ne
 
 from __future__ import annotations
 
-import tempfile
 from pathlib import Path
 
 from prefect import task
@@ -17,7 +16,15 @@ from opt2vla.robot.model import asset_dir
 from schemas.artifacts import ArtifactRef
 from schemas.dataset import ReleaseConfig
 from storage import ObjectStore, fetch_artifact, open_store
-from storage.releases import RELEASE_STAGE, download_and_load, list_releases, next_version, publish_release
+from storage.atomic import scratch_folder
+from storage.releases import (
+    RELEASE_STAGE,
+    download_and_load,
+    list_releases,
+    next_version,
+    publish_release,
+    release_manifest,
+)
 from tasks.quiet import quiet_media_and_progress
 from tasks.stage import StageArtifact
 
@@ -40,7 +47,8 @@ def release_artifact(config: ReleaseConfig, shards, libraries, controllers) -> S
 def build_release(config: ReleaseConfig, preset: str, seed: int, shards: dict[str, list[ArtifactRef]],
                   libraries: dict[str, ArtifactRef], controllers: dict[str, ArtifactRef], store_url: str,
                   version: str | None = None) -> dict:
-    """Aggregate, export, card, publish. Returns the version record (an existing one if nothing changed).
+    """Aggregate, export, card, publish. Returns the version record (an existing one if nothing changed) with
+    ``change``: "unchanged", or what differs from the latest version before it (`release_headline` says it).
 
     ``log_prints`` off: ``datasets`` hashes the GR00T export's generator with dill, which reads the bytecode that
     ``dis`` prints into a captured stdout; under Prefect's print-to-log that disassembly went to the run log
@@ -48,22 +56,50 @@ def build_release(config: ReleaseConfig, preset: str, seed: int, shards: dict[st
     quiet_media_and_progress()
     store = open_store(store_url)
     artifact = release_artifact(config, shards, libraries, controllers)
-    published = [r for r in list_releases(store, config.name) if r["digest"] == artifact.digest]
+    records = [r for r in list_releases(store, config.name) if "problem" not in r]
+    published = [r for r in records if r["digest"] == artifact.digest]
     if published and version in (None, published[-1]["version"]):
-        progress.step(f"release {config.name}@{published[-1]['version']} already holds these inputs")
-        return published[-1]
+        return published[-1] | {"change": "unchanged"}
+    latest = [r for r in records if r["latest"]]
+    change = (upstream_change(release_manifest(store, latest[0])["upstream"], artifact.upstream) if latest
+              else "first version")
     built = artifact.existing(store_url)
     if built is None:
-        with tempfile.TemporaryDirectory(prefix="release_") as tmp:
+        with scratch_folder() as tmp:
             summary = _build(Path(tmp), store, config, preset, seed, shards, libraries, controllers, store_url,
                              artifact)
     else:
         summary = built.summary
     record = publish_release(store, config.name, version or next_version(store, config.name), artifact.digest,
                              summary)
+    record = record | {"change": change}
     create_markdown_artifact(release_markdown(record, store_url),
                              key=f"release-{config.name.replace('_', '-').replace('.', '-')}")
     return record
+
+
+def upstream_change(before: dict[str, str], after: dict[str, str]) -> str:
+    """Which inputs differ between two releases' upstream digests, by stage: "rollouts: wipe/0, wipe/1; ..."."""
+    changed: dict[str, list[str]] = {}
+    for key in sorted(set(before) | set(after)):
+        if before.get(key) != after.get(key):
+            stage, _, what = key.partition("/")
+            changed.setdefault(stage, []).append(what + ("" if key in after else " (dropped)"))
+    return "; ".join(f"{stage}: {', '.join(items)}" for stage, items in changed.items()) or "same inputs"
+
+
+def summary_line(summary: dict) -> str:
+    """A release summary in words: "36 episodes, 12636 frames, 368.8 MB; success 100 %, falls 0 %; yield ..."."""
+    yields = ", ".join(f"{skill} {y:.0%}" for skill, y in sorted(summary.get("yield", {}).items()))
+    return (f"{summary['episodes']} episodes, {summary['frames']} frames, {summary.get('bytes', 0) / 1e6:.1f} MB; "
+            f"success {summary['success_rate']:.0%}, falls {summary['fall_rate']:.0%}; yield {yields}")
+
+
+def release_headline(record: dict) -> str:
+    """One line a scheduled rebuild's user reads: ``unchanged: NAME@vN`` or ``new: NAME@vN (what changed)``."""
+    spec = f"{record['name']}@{record['version']}"
+    change = record.get("change", "unchanged")
+    return f"unchanged: {spec}" if change == "unchanged" else f"new: {spec} ({change})"
 
 
 def release_markdown(record: dict, store_url: str) -> str:
@@ -71,7 +107,8 @@ def release_markdown(record: dict, store_url: str) -> str:
     spec, summary = f"{record['name']}@{record['version']}", record["summary"]
     download, load = download_and_load(record, store_url)
     rows = "".join(f"| {skill} | {y:.0%} |\n" for skill, y in sorted(summary.get("yield", {}).items()))
-    return (f"# Released {spec}\n\n"
+    title = "Unchanged" if record.get("change", "unchanged") == "unchanged" else "Released"
+    return (f"# {title} {spec}\n\n"
             f"{summary['episodes']} episodes, {summary['frames']} frames, task success "
             f"{summary['success_rate']:.0%}, falls {summary['fall_rate']:.0%}, digest `{record['digest'][:12]}`.\n\n"
             f"| skill | yield (successes / attempts) |\n|---|---|\n{rows}\n"

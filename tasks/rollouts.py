@@ -6,7 +6,6 @@ rerun records the same episodes: the plan and the seeds are functions of the sha
 
 from __future__ import annotations
 
-import tempfile
 from pathlib import Path
 
 import torch
@@ -19,6 +18,7 @@ from opt2vla.rollouts.shard import record_shard
 from schemas.artifacts import ArtifactRef
 from schemas.dataset import RolloutConfig
 from storage import open_store
+from storage.atomic import scratch_folder
 from tasks.quiet import quiet_media_and_progress
 from tasks.stage import StageArtifact
 from tasks.to_generation import load_library
@@ -48,7 +48,7 @@ def record_rollout_shard(skill: str, shard: int, specs: list[EpisodeSpec], confi
     quiet_media_and_progress()
     store = open_store(store_url)
     artifact = shard_artifact(skill, shard, specs, config, library, controller)
-    with tempfile.TemporaryDirectory(prefix="rollouts_") as tmp:
+    with scratch_folder() as tmp:
         folder = Path(tmp)
         store.get_file(f"{controller.key_prefix}policy.pt", folder / "inputs" / "policy.pt")
         references = load_library(library)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import io
-import tempfile
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -19,6 +18,7 @@ from schemas.artifacts import ArtifactRef
 from schemas.to_generation import ToGenerationConfig
 from schemas.trajopt import TrajOptConfig
 from storage import open_store
+from storage.atomic import scratch_folder
 from tasks.stage import StageArtifact
 
 STAGE = "to_generation"
@@ -58,7 +58,7 @@ def publish_reference_library(config: ToGenerationConfig, groups: list[list[tupl
     summary = summary_stats(stats)
     report = markdown_summary(config.skill, stats)
     artifact = library_artifact(config)
-    with tempfile.TemporaryDirectory(prefix="to_library_") as tmp:
+    with scratch_folder() as tmp:
         folder = Path(tmp)
         pq.write_table(knots, folder / "library.parquet", compression="zstd", use_dictionary=["skill", "phase"])
         pq.write_table(stats, folder / "stats.parquet", compression="zstd")

@@ -4,7 +4,6 @@ on them (``vla_training``), each a content-addressed artifact."""
 from __future__ import annotations
 
 import json
-import tempfile
 from pathlib import Path
 
 from prefect import task
@@ -14,6 +13,7 @@ from opt2vla.vla.threads import torch_threads
 from schemas.artifacts import ArtifactRef
 from schemas.vla import VlaModelConfig, VlaTrainingConfig, variant_spec
 from storage import fetch_artifact, open_store
+from storage.atomic import scratch_folder
 from storage.releases import pull_release
 from tasks.stage import StageArtifact
 
@@ -56,7 +56,7 @@ def compute_release_features(release: dict, model: VlaModelConfig, store_url: st
     found = artifact.existing(store_url, announce=f"{release['name']}@{release['version']}")
     if found is not None:
         return found
-    with tempfile.TemporaryDirectory(prefix="vla_features_") as tmp:
+    with scratch_folder() as tmp:
         root = _pull(release, store_url, Path(tmp) / "release")
         with torch_threads(threads):
             out = compute_features(root / "lerobot", Path(tmp) / "features", model)
@@ -82,7 +82,7 @@ def train_vla(variant: str, config: VlaTrainingConfig, release: dict, features: 
     if found is not None:
         return found
     store = open_store(store_url)
-    with tempfile.TemporaryDirectory(prefix="vla_training_") as tmp:
+    with scratch_folder() as tmp:
         root = _pull(release, store_url, Path(tmp) / "release")
         cached = load_features(fetch_artifact(store, FEATURES_STAGE, features.digest, Path(tmp) / "features"))
         with torch_threads(config.torch_threads):

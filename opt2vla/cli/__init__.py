@@ -5,9 +5,7 @@ from __future__ import annotations
 import importlib
 import sys
 
-from rich.markup import escape
-
-from opt2vla.cli.common import app, console, debugging
+from opt2vla.cli.common import app, debugging, print_error
 from schemas.errors import ConfigError
 from storage.errors import StorageError
 
@@ -30,5 +28,5 @@ def main() -> None:
         expected = isinstance(exc, ConfigError | StorageError | OSError)
         message = " ".join(str(exc).split()) or repr(exc)
         shown = message if expected else f"{type(exc).__name__}: {message}"
-        console.print(f"[bold red]error:[/] {escape(shown)}", highlight=False)
+        print_error(shown)
         sys.exit(2 if expected else 1)

@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
 from opt2vla.cli.common import (
@@ -19,6 +18,7 @@ from opt2vla.cli.common import (
     artifacts_app,
     console,
     open_checked_store,
+    stdout,
 )
 from storage.paths import check_writable
 
@@ -52,7 +52,7 @@ def artifacts_list(
     for m in manifests:
         summary = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in m["summary"].items())
         table.add_row(m["stage"], m["digest"][:12], m["created_at"], str(len(m["files"])), summary)
-    Console().print(table)
+    stdout.print(table)
 
 
 @artifacts_app.command("show")
@@ -96,7 +96,7 @@ def artifacts_verify(
     opened, manifest = _resolve(stage, digest, store, s3_endpoint_url)
     problems = verify_artifact(opened, stage, manifest["digest"])
     for problem in problems:
-        console.print(f"[red]corrupt:[/] {problem}", highlight=False)
+        console.print(f"corrupt: {problem}", style="red")
     if problems:
         raise typer.Exit(1)
     console.print(f"ok: {stage}/{manifest['digest'][:12]}, {len(manifest['files'])} files verified")

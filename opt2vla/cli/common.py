@@ -10,6 +10,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 from rich.table import Table
+from rich.text import Text
 
 from schemas.errors import ConfigError
 from storage.paths import check_writable
@@ -65,7 +66,16 @@ app.add_typer(eval_app, name="eval")
 app.add_typer(bench_app, name="bench")
 
 
-console = Console(stderr=True, soft_wrap=True)
+console = Console(stderr=True, soft_wrap=True, markup=False, highlight=False)
+"""Messages, progress and tables for a person. Markup is off: paths, names, store keys and record fields are
+untrusted text (a folder named ``p_br[/b]`` must print as itself), so colour is given as a style, never as markup."""
+stdout = Console(soft_wrap=True, markup=False, highlight=False)
+"""Tables a command answers with (``dataset list``, ``artifacts list``): the data a user pipes goes to stdout."""
+
+
+def print_error(message: str) -> None:
+    """The one ``error: ...`` line a failed command ends with."""
+    console.print(Text.assemble(("error:", "bold red"), " ", message))
 
 
 DEBUG_ENV = "OPT2VLA_DEBUG"

@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.markup import escape
 from rich.table import Table
 
 from opt2vla.cli.common import (
@@ -27,6 +26,7 @@ from opt2vla.cli.common import (
     checked_vla_inputs,
     console,
     eval_app,
+    print_error,
 )
 from opt2vla.cli.progress import ConsoleProgress
 from schemas.errors import ConfigError
@@ -136,7 +136,7 @@ def score_command(
     try:
         result = score_files(files, seed=seed, resamples=resamples)
     except ScoreInputError as exc:
-        console.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False)
+        print_error(str(exc))
         raise typer.Exit(2) from None
     if not as_json:
         def cell(value: float | None) -> str:

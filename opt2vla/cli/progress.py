@@ -46,12 +46,12 @@ class ConsoleProgress(progress.Listener):
         if now - (self._started[bar] if last is None else last) >= self.plain_every_s or finished_after_a_line:
             self._last_plain[bar] = now
             minutes = (now - self._started[bar]) / 60
-            self.bars.console.print(f"{escape(bar.description)}: {bar.done}/{bar.total} ({minutes:.1f} min)",
-                                    highlight=False)
+            self.bars.console.print(f"{bar.description}: {bar.done}/{bar.total} ({minutes:.1f} min)",
+                                    markup=False, highlight=False)
 
     def step(self, line: str) -> None:
         if self.show_steps:
-            self.bars.console.print(escape(line), highlight=False)
+            self.bars.console.print(line, markup=False, highlight=False)
 
     def __enter__(self) -> ConsoleProgress:
         self._listening = progress.listening(self)

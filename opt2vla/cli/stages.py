@@ -58,9 +58,9 @@ def factory(
 
 def _print_release(record: dict, store: str) -> None:
     from storage.releases import download_and_load
+    from tasks.release import release_headline, summary_line
 
-    spec = f"{record['name']}@{record['version']}"
-    console.print(f"release {spec} ({record['digest'][:12]}): {record['summary']}")
+    console.print(f"{release_headline(record)}, digest {record['digest'][:12]}: {summary_line(record['summary'])}")
     download, load = download_and_load(record, store)
     console.print(f"download: {download}\nload:     {load}")
 
@@ -137,10 +137,10 @@ def stage_release(
     cluster: ClusterOption = None,
 ) -> None:
     """Publish the preset's rollouts as a versioned dataset release (rollouts recorded first if missing)."""
-    from storage.releases import check_name
+    from storage.releases import check_publish_version
 
     if version is not None:
-        check_name("version", version)
+        check_publish_version(version)
     skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url, cluster)
 
     def call():

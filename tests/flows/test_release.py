@@ -31,10 +31,11 @@ def test_release_on_s3_lists_pulls_loads_and_verifies(prefect_api, s3_server, tm
            "AWS_DEFAULT_REGION": s3_server.region, "PREFECT_API_URL": prefect_api}
     first = _run([*RELEASE, *args], env)
     assert first.returncode == 0, first.stderr[-3000:]
-    assert "release g1-force-smoke@v1" in first.stderr
+    assert "new: g1-force-smoke@v1 (first version)" in first.stderr
     again = _run([*RELEASE, *args], env)  # unchanged: every shard and the release are reused
-    assert again.returncode == 0 and "release g1-force-smoke@v1" in again.stderr
-    assert "0 to record" in again.stderr and "already holds these inputs" in again.stderr
+    assert again.returncode == 0 and "0 to record" in again.stderr
+    assert again.stderr.count("unchanged: g1-force-smoke@v1") == 2  # the flow's step line and the command's answer
+    assert "new:" not in again.stderr and "Released" not in again.stderr
     listed = json.loads(_run(["dataset", "list", "--json", *args], env).stdout)
     assert [(r["name"], r["version"], r["latest"]) for r in listed] == [("g1-force-smoke", "v1", True)]
 
@@ -87,7 +88,7 @@ def test_a_killed_shard_leaves_nothing_and_its_rerun_records_the_same_episodes(p
     victim = subprocess.Popen([*CLI, *args], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                               start_new_session=True)
     deadline = time.monotonic() + 600
-    while not list((tmp_path / "tmp").glob("rollouts_*/shard/lerobot")):  # the shard is recording its episodes
+    while not list((tmp_path / "tmp").glob(".storage-tmp-*/shard/lerobot")):  # the shard is recording its episodes
         assert time.monotonic() < deadline and victim.poll() is None
         time.sleep(0.2)
     time.sleep(2.0)

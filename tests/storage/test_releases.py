@@ -78,3 +78,18 @@ def test_a_folder_holding_another_dataset_is_refused(store, tmp_path):
         pull_release(store, one, tmp_path / "other", ["mcap"])
     with pytest.raises(ReleaseError, match="unknown format 'zarr'"):
         pull_release(store, one, tmp_path / "e", ["zarr"])
+
+
+def test_verify_reports_what_an_interrupted_pull_left_and_the_next_pull_removes_it(store, tmp_path):
+    from storage.keys import TEMP_MARKER
+    from tests.storage.test_store import _dead_pid
+
+    record = publish_release(store, "g1-test", "v1", _release_artifact(store, "a"), {})
+    dest = tmp_path / "pulled"
+    pull_release(store, record, dest, ["mcap"])
+    stray = dest / "mcap" / f"{TEMP_MARKER}{_dead_pid()}-partial"
+    stray.write_bytes(b"half a file")
+    assert verify_release_dir(dest) == [f"stray partial file 'mcap/{stray.name}' (an interrupted pull; the next pull "
+                                        "of this release removes it)"]
+    assert pull_release(store, record, dest, ["mcap"]) == {"downloaded": 0, "kept": 3}
+    assert not stray.exists() and verify_release_dir(dest) == []

@@ -2,6 +2,8 @@
 
 import os
 import random
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -141,18 +143,26 @@ def test_hostile_keys_leave_the_real_bucket_untouched(s3_server: S3Server, tmp_p
     assert s3_server.all_keys() == before
 
 
-def test_local_writes_are_atomic_and_list_skips_temporary_files(tmp_path: Path) -> None:
+def _dead_pid() -> int:
+    """The pid of a process that has exited (and been reaped)."""
+    done = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    return int(done.stdout)
+
+
+def test_local_writes_are_atomic_list_skips_temporary_files_and_the_next_write_sweeps_dead_ones(tmp_path: Path):
     store = LocalStore(tmp_path / "root")
     store.put_bytes("a/x", b"1")
-    (tmp_path / "root" / "a" / f"{TEMP_MARKER}crashed").write_bytes(b"half a write")
-    staging = tmp_path / "root" / "a" / f"{TEMP_MARKER}folder"
+    folder = tmp_path / "root" / "a"
+    (folder / f"{TEMP_MARKER}crashed").write_bytes(b"half a write")  # an older name, without a pid
+    staging = folder / f"{TEMP_MARKER}{_dead_pid()}-folder"  # a killed writer's staging folder
     staging.mkdir()
     (staging / "inside").write_bytes(b"staged")
+    live = folder / f"{TEMP_MARKER}{os.getpid()}-writing"  # a writer still at work
+    live.write_bytes(b"in progress")
     assert store.list() == ["a/x"]
     store.put_bytes("a/x", b"2")
     assert store.get_bytes("a/x") == b"2"
-    assert sorted(p.name for p in (tmp_path / "root" / "a").iterdir() if not p.name.startswith(TEMP_MARKER)) == ["x"]
-    assert len(list((tmp_path / "root" / "a").iterdir())) == 3  # x and the two planted leftovers, nothing new
+    assert sorted(p.name for p in folder.iterdir()) == sorted(["x", live.name])
 
 
 def test_local_files_keep_umask_permissions(tmp_path: Path) -> None:
