@@ -13,7 +13,7 @@ from opt2vla import progress
 from schemas.artifacts import ArtifactRef
 from schemas.control import Variant
 from schemas.presets import get_preset
-from schemas.skills import SKILLS
+from schemas.skills import SKILLS, SkillName
 from tasks.fct_training import existing_controller, train_fct_controller
 from tasks.to_generation import existing_library
 
@@ -21,8 +21,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 class FctTrainingParams(StageParams):
-    skills: list[str] = Field(list(SKILLS), description="skills to train")
-    variants: list[Variant] = Field(list(Variant), description="MO, FC and/or FCT")
+    skills: list[SkillName] = Field(list(SKILLS), description="skills to train")
+    variants: list[Variant] = Field([Variant.FCT], description=(
+        "FCT (the factory's controller), MO and/or FC (Table I's baselines, trained from scratch: hours at bench)"))
 
 
 DEFAULT_FCT_PARAMS = FctTrainingParams()

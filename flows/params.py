@@ -12,6 +12,7 @@ from urllib.parse import urlsplit
 from pydantic import BaseModel, Field
 
 from schemas.errors import ConfigError
+from schemas.presets import PresetName
 
 if TYPE_CHECKING:
     from prefect.task_runners import TaskRunner
@@ -22,7 +23,7 @@ LOCAL_WORKERS = 2
 
 
 class StageParams(BaseModel):
-    preset: str = Field("local", description="smoke, local, bench or paper")
+    preset: PresetName = Field("local", description="smoke, local, bench or paper")
     store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
     cluster: str | None = Field(None, description=(
         "tcp://HOST:PORT of a Dask scheduler: trajectory groups and rollout shards run on its workers (a remote "

@@ -3,22 +3,28 @@
 from __future__ import annotations
 
 from prefect import flow
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from flows.params import StageParams
 from flows.rollouts import RolloutParams, rollouts
 from opt2vla import progress
 from schemas.control import Variant
 from schemas.presets import get_preset
-from schemas.skills import SKILLS
+from schemas.skills import SKILLS, SkillName
+from storage.releases import check_publish_version
 from tasks.fct_training import existing_controller
 from tasks.release import build_release, release_headline
 from tasks.to_generation import existing_library
 
 
 class ReleaseParams(StageParams):
-    skills: list[str] = Field(list(SKILLS), description="skills in the release")
+    skills: list[SkillName] = Field(list(SKILLS), description="skills in the release")
     version: str | None = Field(None, description="version to publish (default: the next vN; refused if it exists)")
+
+    @field_validator("version")
+    @classmethod
+    def _publishable(cls, version: str | None) -> str | None:
+        return None if version is None else check_publish_version(version)  # refused before the run starts
 
 
 DEFAULT_RELEASE_PARAMS = ReleaseParams()

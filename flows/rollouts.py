@@ -19,14 +19,14 @@ from opt2vla.rollouts.plan import plan_episodes, shards_of
 from schemas.artifacts import ArtifactRef
 from schemas.control import Variant
 from schemas.presets import get_preset
-from schemas.skills import SKILLS
+from schemas.skills import SKILLS, SkillName
 from tasks.fct_training import existing_controller
 from tasks.rollouts import existing_shard, record_rollout_shard
 from tasks.to_generation import existing_library, load_library
 
 
 class RolloutParams(StageParams):
-    skills: list[str] = Field(list(SKILLS), description="skills to record")
+    skills: list[SkillName] = Field(list(SKILLS), description="skills to record")
 
 
 DEFAULT_ROLLOUT_PARAMS = RolloutParams()

@@ -16,14 +16,14 @@ from flows.progress import wait_with_progress
 from opt2vla import progress
 from schemas.artifacts import ArtifactRef
 from schemas.presets import get_preset
-from schemas.skills import SKILLS
+from schemas.skills import SKILLS, SkillName
 from tasks.to_generation import existing_library, groups_of, publish_reference_library, solve_trajectory_group
 
 
 class ToGenerationParams(StageParams):
     """Parameters of the TO stage (shown as a form in the Prefect UI)."""
 
-    skills: list[str] = Field(list(SKILLS), description="skills to generate")
+    skills: list[SkillName] = Field(list(SKILLS), description="skills to generate")
 
 
 DEFAULT_TO_PARAMS = ToGenerationParams()

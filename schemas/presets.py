@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal, get_args
+
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from schemas.control import PPOSettings
@@ -11,7 +13,9 @@ from schemas.skills import SKILLS
 from schemas.to_generation import BoxPickupGrid, ShelfPushGrid, ToGenerationConfig, WipeGrid
 from schemas.vla import VARIANTS, VlaModelConfig, VlaTrainingConfig
 
-PRESET_NAMES: tuple[str, ...] = ("smoke", "local", "bench", "paper")
+PresetName = Literal["smoke", "local", "bench", "paper"]
+"""A preset's name as flow parameters take it (a choice in the Prefect UI, validated before a run starts)."""
+PRESET_NAMES: tuple[str, ...] = get_args(PresetName)
 
 
 class Preset(BaseModel):

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field
 
-SKILLS: tuple[str, ...] = ("wipe", "shelf_push", "box_pickup")
+SkillName = Literal["wipe", "shelf_push", "box_pickup"]
+"""A skill's name as flow parameters take it: the Prefect UI shows a choice, and validates a run before it starts."""
+SKILLS: tuple[str, ...] = get_args(SkillName)
 N_APPEARANCES = 5
 
 WIPE_APPEARANCES: tuple[str, ...] = ("white", "gray_metal", "wood", "blue", "yellow")

@@ -109,3 +109,46 @@ def test_dataset_info_and_diff_report_counts_config_and_schema(tmp_path):
                                                      {"dtype": "float32", "shape": [80]}]
     missing = run("dataset", "info", "g1-x@v9", "--store", str(tmp_path / "store"))
     assert missing.returncode == 2 and "versions: v1, v2" in missing.stderr
+
+
+@pytest.mark.parametrize(("command", "folder"), [(["eval", "forces", "--no-students"], ".runs/eval-smoke"),
+                                                 (["eval", "vla-offline"], ".runs/vla-offline-smoke"),
+                                                 (["eval", "vla"], ".runs/vla-smoke")])
+def test_evaluations_write_into_the_ignored_run_folder_unless_out_is_given(tmp_path, command, folder):
+    (tmp_path / ".runs").write_text("a file where the run folder would be: the default is refused, naming it")
+    done = subprocess.run([*CLI, *command, "--preset", "smoke", "--store", str(tmp_path / "s")], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and folder in done.stderr, done.stderr
+    assert not (tmp_path / "results").exists()
+
+
+def test_the_controllers_stage_trains_only_fct_unless_asked():
+    from flows.fct_training import FctTrainingParams
+    from opt2vla.cli.common import checked_variants
+    from schemas.control import Variant
+
+    assert FctTrainingParams().variants == [Variant.FCT]  # the flow's default, as the UI form shows it
+    assert checked_variants(None, default=("FCT",)) == [Variant.FCT]
+    assert checked_variants(["MO", "FC"], default=("FCT",)) == [Variant.MO, Variant.FC]
+    assert "default: FCT" in " ".join(run("stage", "fct", "--help").stdout.split())
+
+
+def test_help_shows_placeholders_not_python_types():
+    text = run("eval", "vla", "--help").stdout
+    assert "<str>" not in text and "<list[str]>" not in text and "PATH" in text and "TEXT..." in text
+
+
+def test_flow_parameters_refuse_an_unknown_preset_or_skill_before_a_run():
+    from pydantic import ValidationError
+
+    from flows.release import ReleaseParams
+    from flows.to_generation import ToGenerationParams
+
+    with pytest.raises(ValidationError, match="'smoke', 'local', 'bench' or 'paper'"):
+        ToGenerationParams(preset="locl")
+    with pytest.raises(ValidationError, match="'wipe', 'shelf_push' or 'box_pickup'"):
+        ToGenerationParams(skills=["wipe", "sweep"])
+    with pytest.raises(ValidationError, match="cannot be published"):
+        ReleaseParams(version="latest")
+    schema = ToGenerationParams.model_json_schema()["properties"]
+    assert schema["preset"]["enum"] == ["smoke", "local", "bench", "paper"]  # a dropdown in the UI's form

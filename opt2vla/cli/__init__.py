@@ -5,6 +5,9 @@ from __future__ import annotations
 import importlib
 import sys
 
+import typer
+import typer.core
+
 from opt2vla.cli.common import app, debugging, print_error
 from schemas.errors import ConfigError
 from storage.errors import StorageError
@@ -16,12 +19,33 @@ for _group in COMMAND_GROUPS:
     importlib.import_module(f"opt2vla.cli.{_group}")
 
 
+PLACEHOLDERS = {"str": "TEXT", "int": "INTEGER", "float": "NUMBER", "path": "PATH", "int range": "INTEGER",
+                "float range": "NUMBER"}
+
+
+def _plain_placeholders(command: typer.core.TyperGroup | typer.core.TyperCommand) -> None:
+    """Give every option a placeholder in capitals (TEXT, INTEGER, PATH, [a|b]; none for a flag) where typer would
+    show a Python type name (``<str>``, ``<list[str]>``, ``<bool>``). Set on the built command, by hand: typer has
+    no setting for it."""
+    for param in command.params:
+        if isinstance(param, typer.core.TyperOption) and param.metavar is None:
+            label = param.display_type(None).strip("<>")
+            many = label.startswith("list[")
+            label = label.removeprefix("list[").removesuffix("]")
+            label = "" if param.is_flag else PLACEHOLDERS.get(label, f"[{label}]" if "|" in label else label.upper())
+            param.metavar = label + ("..." if many and label else "")
+    for sub in getattr(command, "commands", {}).values():
+        _plain_placeholders(sub)
+
+
 def main() -> None:
     """Run the CLI; any error (bad input, a store that refuses, a failed stage) ends in one line naming it and a
     non-zero exit: 2 for bad input and storage or file problems, 1 for anything else. ``--debug`` /
     ``OPT2VLA_DEBUG=1`` show the traceback instead."""
     try:
-        app()
+        command = typer.main.get_command(app)
+        _plain_placeholders(command)
+        command(prog_name="opt2vla")
     except Exception as exc:
         if debugging():
             raise

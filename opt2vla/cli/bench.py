@@ -71,7 +71,7 @@ def bench_ppo(
 
 
 def _smoke_library(skill: str):
-    """The smoke preset's reference library of ``skill``, solved here (a few seconds)."""
+    """The smoke preset's reference library of SKILL, solved here (a few seconds)."""
     from opt2vla.control.references import ReferenceLibrary
     from opt2vla.skills import get_skill
     from opt2vla.trajopt.library import case_groups, solve_group, tables
@@ -97,7 +97,7 @@ def bench_vla(
     """VLA planner on the preset's torch threads (2): latency of one 16-step chunk at batch 1 from a raw image
     (p50/p95 ms; target p95 <= 50 ms of the 200 ms at 5 Hz), and training samples/s with cached features vs decoding
     the video and running the encoders each step (target >= 5x), and vs the cached path on one thread
-    (``threads_ratio``). The release's features are computed first if not cached."""
+    ('threads_ratio'). The release's features are computed first if not cached."""
     from opt2vla.vla.benchmark import bench_latency, bench_training
     from opt2vla.vla.features import load_features
     from opt2vla.vla.samples import load_release_table

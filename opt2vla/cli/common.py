@@ -29,7 +29,8 @@ scene_app = typer.Typer(help="Build and look at the skill scenes.", no_args_is_h
 stage_app = typer.Typer(help="Run one factory stage alone (cached like every stage).", no_args_is_help=True)
 
 
-artifacts_app = typer.Typer(help="Stored artifacts: list, show, verify.", no_args_is_help=True)
+artifacts_app = typer.Typer(help="Stored artifacts: list, show, verify, fetch (to a folder), put (a fetched folder "
+                                 "back into a store).", no_args_is_help=True)
 
 
 robot_app = typer.Typer(help="The G1 model: MuJoCo and Pinocchio.", no_args_is_help=True)
@@ -121,13 +122,15 @@ def print_result(result: dict, as_json: bool, title: str) -> None:
     print(json.dumps(result))
 
 
-StoreOption = Annotated[str, typer.Option("--store", help="object store: a path, file:///abs/path or s3://bucket/prefix")]
+StoreOption = Annotated[str, typer.Option("--store", metavar="URL", help="object store: a path, file:///abs/path or s3://bucket/prefix")]
 
 
-EndpointOption = Annotated[str | None, typer.Option("--s3-endpoint-url", help="S3 endpoint (else AWS_ENDPOINT_URL)")]
+EndpointOption = Annotated[str | None, typer.Option("--s3-endpoint-url", metavar="URL", help=(
+    "S3 endpoint, e.g. http://127.0.0.1:8333 (else AWS_ENDPOINT_URL_S3 or AWS_ENDPOINT_URL from the environment)"))]
 
 
-PresetOption = Annotated[str, typer.Option("--preset", help="smoke, local, bench or paper")]
+PresetOption = Annotated[str, typer.Option("--preset", metavar="[smoke|local|bench|paper]", help=(
+    "smoke (minutes, for tests), local (the factory on 2 cores), bench (hours) or paper (a cluster)"))]
 
 
 StageArgument = Annotated[str, typer.Argument(help="stage name, e.g. to_generation")]
@@ -256,14 +259,24 @@ def print_refs(refs: dict) -> None:
 VariantsOption = Annotated[list[str] | None, typer.Option("--variant", help="MO, FC or FCT; default: all")]
 
 
-def checked_variants(variant: list[str] | None) -> list:
+FactoryVariantsOption = Annotated[list[str] | None, typer.Option("--variant", help=(
+    "MO, FC or FCT (repeat for several); default: FCT, the factory's controller. MO and FC are Table I's "
+    "baselines, trained from scratch: hours each at bench"))]
+
+
+RUNS = Path(".runs")
+"""The ignored run folder: where evaluations write unless ``--out`` names a folder to commit (e.g. results/)."""
+
+
+def checked_variants(variant: list[str] | None, default: tuple[str, ...] | None = None) -> list:
+    """The named controller variants, or ``default`` (every variant when None) when none is named."""
     from schemas.control import Variant
 
     allowed = [v.value for v in Variant]
     bad = [v for v in variant or [] if v not in allowed]
     if bad:
         raise ConfigError(f"unknown variant {bad[0]!r} (allowed: {', '.join(allowed)})")
-    return [Variant(v) for v in (variant or allowed)]
+    return [Variant(v) for v in (variant or default or allowed)]
 
 
 VlaVariantsOption = Annotated[list[str] | None, typer.Option("--variant", help=(

@@ -96,7 +96,7 @@ def dataset_info(release: ReleaseArgument, store: StoreOption = DEFAULT_STORE,
                  = False) -> None:
     """A release in a few lines: episodes, frames, size per format, per skill and force band the released episodes
     and attempts (success-gated recording: yield = released / attempts), falls and force error, and how to pull
-    and load it. ``--json`` adds the provenance. What it prints is checked against the release's manifest first."""
+    and load it. --json adds the provenance. What it prints is checked against the release's manifest first."""
     from storage.records import parse_record
     from storage.releases import FORMATS, RELEASE_STAGE, read_release_file, release_episodes
 

@@ -13,6 +13,7 @@ from rich.table import Table
 
 from opt2vla.cli.common import (
     DEFAULT_STORE,
+    RUNS,
     EndpointOption,
     PresetOption,
     SkillsOption,
@@ -40,7 +41,8 @@ def eval_forces(
     preset: PresetOption = "local",
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
-    out: Annotated[Path | None, typer.Option(help="output folder; default results/eval-PRESET")] = None,
+    out: Annotated[Path | None, typer.Option(help=(
+        "output folder; default .runs/eval-PRESET (ignored by git: name results/... to commit the table)"))] = None,
     seed: Annotated[int, typer.Option(help="evaluation seed (reset noise)")] = 0,
     students: Annotated[bool, typer.Option(help=(
         "evaluate the trained MO/FC/FCT students (they must exist); --no-students: only the open-loop replay and "
@@ -55,7 +57,7 @@ def eval_forces(
     from tasks.force_evaluation import evaluate_preset
 
     variants = checked_variants(variant) if students else []
-    out_dir = check_writable(out or Path("results") / f"eval-{preset}", folder=True, what="the output folder")
+    out_dir = check_writable(out or RUNS / f"eval-{preset}", folder=True, what="the output folder")
     skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url)
     command = "opt2vla " + " ".join(sys.argv[1:])
     with ConsoleProgress(console, show_steps=False):
@@ -72,14 +74,15 @@ def eval_vla_offline(
     variant: VlaVariantsOption = None,
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
-    out: Annotated[Path, typer.Option(help="output folder")] = Path("results"),
+    out: Annotated[Path | None, typer.Option(help=(
+        "output folder; default .runs/vla-offline-PRESET (ignored by git: name results/... to commit)"))] = None,
 ) -> None:
     """The planner variants' offline pre-screen on their held-out episodes (end-effector target error, force
     reference MAE, prompt-band agreement of the first chunk step): writes vla_offline.json / .md / .png and
     vla_provenance.json. The variants must be trained (`opt2vla stage vla`)."""
     from tasks.vla import offline_results
 
-    out_dir, url = checked_vla_inputs(variant, out, store, s3_endpoint_url)
+    out_dir, url = checked_vla_inputs(variant, out or RUNS / f"vla-offline-{preset}", store, s3_endpoint_url)
     offline_results(preset, url, release, variant, out_dir, "opt2vla " + " ".join(sys.argv[1:]))
     print((out_dir / "vla_offline.md").read_text())
     console.print(f"written to {out_dir}/: vla_offline.json, vla_offline.md, vla_offline.png, vla_provenance.json")
@@ -97,7 +100,8 @@ def eval_vla(
         "before a release or a VLA exists"))] = False,
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
-    out: Annotated[Path, typer.Option(help="output folder")] = Path("results/vla"),
+    out: Annotated[Path | None, typer.Option(help=(
+        "output folder; default .runs/vla-PRESET (ignored by git: name results/... to commit)"))] = None,
 ) -> None:
     """Closed-loop evaluation with the paper's protocol: each variant plans at 5 Hz from the chest camera, the
     prompt and the state/torque history, the skill's FCT controller executes at 200 Hz; scenes x three prompts per
@@ -109,7 +113,7 @@ def eval_vla(
 
     if oracles_only and (variant or release):
         raise ConfigError("--oracles-only evaluates no planner: leave out --variant and --release")
-    out_dir, url = checked_vla_inputs(variant, out, store, s3_endpoint_url)
+    out_dir, url = checked_vla_inputs(variant, out or RUNS / f"vla-{preset}", store, s3_endpoint_url)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     with ConsoleProgress(console, show_steps=False):
         evaluate_vla(preset, url, release, variant, out_dir, "opt2vla " + " ".join(sys.argv[1:]), scenes=scenes,

@@ -13,10 +13,10 @@ from opt2vla.cli.common import (
     PREFECT_HOME,
     ClusterOption,
     EndpointOption,
+    FactoryVariantsOption,
     PresetOption,
     SkillsOption,
     StoreOption,
-    VariantsOption,
     VlaVariantsOption,
     app,
     checked_cluster,
@@ -87,15 +87,19 @@ def stage_to(
 @stage_app.command("fct")
 def stage_fct(
     skill: SkillsOption = None,
-    variant: VariantsOption = None,
+    variant: FactoryVariantsOption = None,
     preset: PresetOption = "local",
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
     cluster: ClusterOption = None,
 ) -> None:
-    """Train the force-conditioned controllers (MO / FC / FCT) on the skills' TO libraries (generated first if missing):
-    DAgger from the privileged feedback teacher, then PPO fine-tuning where the preset asks for iterations."""
-    variants = checked_variants(variant)
+    """Train the force-conditioned controllers (FCT by default; MO / FC with --variant) on the skills' TO libraries
+    (generated first if missing): DAgger from the privileged feedback teacher, then PPO fine-tuning where the preset
+    asks for iterations.
+
+    Examples: 'opt2vla stage fct --preset smoke --skill wipe' (minutes);
+    'opt2vla stage fct --preset local --variant MO --variant FC' (Table I's baselines)."""
+    variants = checked_variants(variant, default=("FCT",))
     skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url, cluster)
 
     def call():
@@ -162,7 +166,7 @@ def stage_vla(
     s3_endpoint_url: EndpointOption = None,
 ) -> None:
     """Fine-tune the VLA planner on a published release: the frozen encoders' features once per release
-    (``vla_features``), then one policy per variant (``vla_training``: a LeRobot policy folder, curves, offline
+    ('vla_features'), then one policy per variant ('vla_training': a LeRobot policy folder, curves, offline
     metrics on held-out episodes)."""
     from schemas.presets import get_preset
     from schemas.vla import variant_spec
