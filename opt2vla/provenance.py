@@ -18,12 +18,12 @@ from __future__ import annotations
 STAGE_VERSIONS: dict[str, str] = {
     "to_generation": "0.1.0+713c08e644fc",
     "fct_training": "0.1.0+c37ae48631af",
-    "rollouts": "rollouts-3",  # 2: episodes.json in LeRobot's (recording) order (was 0.1.0+d3e1e62158e6);
-    # 3: palm force vectors and wrist wrenches in the frames and the log
+    "rollouts": "rollouts-4",  # 2: episodes.json in LeRobot's (recording) order (was 0.1.0+d3e1e62158e6);
+    # 3: palm force vectors and wrist wrenches in the frames and the log; 4: the MCAP camera as H.264
     "release": "release-2",  # the card's schema lists the force vectors and wrenches; was 0.1.0+1ad967657994
     "vla_features": "0.1.0+2858add554d7",
     "vla_training": "0.1.0+edc014947e15",
-    "closed_loop": "closed_loop-1",
+    "closed_loop": "closed_loop-2",  # 2: the episode logs' camera as H.264
 }
 """Each artifact stage's version (and the closed-loop evaluation's, which keys its cached batches)."""
 

@@ -122,6 +122,10 @@ class FrameLayout:
         }
 
 
+CameraFormat = Literal["h264", "jpeg"]
+"""How an episode's MCAP log carries the chest camera (``opt2vla.dataset.camera_stream``)."""
+
+
 class RolloutConfig(BaseModel):
     """Rollout shards of one skill: how many episodes, how they are cut into shards, and the seed of the plan."""
 
@@ -137,6 +141,9 @@ class RolloutConfig(BaseModel):
         "attempts per planned episode (slot): a failed attempt is retried with a new seed and another trajectory of "
         "the same force band; only successful episodes are released, a slot out of attempts is reported"))
     seed: int = Field(0, description="seed of the episode plan (trajectories, appearances) and the reset noise")
+    mcap_camera: CameraFormat = Field("h264", description=(
+        "the MCAP logs' chest camera: H.264 (foxglove.CompressedVideo, a tenth of the bytes) or one JPEG per "
+        "frame (foxglove.CompressedImage, for viewers without video)"))
 
 
 class ReleaseConfig(BaseModel):

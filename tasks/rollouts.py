@@ -57,7 +57,7 @@ def record_rollout_shard(skill: str, shard: int, specs: list[EpisodeSpec], confi
         summaries, attempts = record_shard(
             skill, shard, specs, references, act, config.simulations_per_batch, config.seed, folder / "shard",
             config.max_attempts, metadata={"recorder": config.recorder, "controller": controller.digest,
-                                           "library": library.digest})
+                                           "library": library.digest}, camera_format=config.mcap_camera)
         with artifact.writer(store_url, config.seed) as writer:
             for path in sorted(p for p in (folder / "shard").rglob("*") if p.is_file()):
                 writer.add_file(path.relative_to(folder / "shard").as_posix(), path)

@@ -98,7 +98,7 @@ def _score_batch(skill: str, library, controller, planner, episodes: list, mcap:
     scores = [score_episode(r.trace) for r in runs]
     for k, (run, episode, score) in enumerate(zip(runs, episodes, scores, strict=True)):
         if mcap is not None:
-            write_episode_mcap(mcap / f"{name}_{k:02d}.mcap", run.log, run.jpegs,
+            write_episode_mcap(mcap / f"{name}_{k:02d}.mcap", run.log, run.camera,
                                {"episode": asdict(episode) | {"skill": skill, "scene": run.trace.scene,
                                                               "target_force_n": float(library.target_force_n[
                                                                   episode.trajectory])},

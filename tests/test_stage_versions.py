@@ -68,6 +68,8 @@ def test_rollouts_behave_as_recorded(library) -> None:
         probe |= sums(f"frame.{key}", frames / 255.0 if key == "image" else frames)
     for key in ("joint_pos", "joint_torque", "ee_pos", "force_ref", "palm_force", "body_pos"):
         probe |= sums(f"log.{key}", getattr(episode.control, key))
+    camera = b"".join(f.format.encode() + f.data for f in episode.camera)  # the MCAP log's encoded camera
+    probe["camera.sha256"] = hashlib.sha256(camera).hexdigest()[:16]
     check_behaviour("rollouts", probe)
 
 

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.CompressedVideo_pb2 import CompressedVideo
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.Pose_pb2 import Pose
@@ -41,6 +42,7 @@ from mcap_protobuf.schema import build_file_descriptor_set
 
 from opt2vla.dataset import mcap_metadata
 from opt2vla.dataset.camera_frame import CameraMount, chest_camera_mount
+from opt2vla.dataset.camera_stream import CameraFormat, CameraFrame
 
 EE_NAMES = ("left_palm", "right_palm", "left_foot", "right_foot")
 """Order of the end-effector axis of ``ee_target`` / ``ee_pos``."""
@@ -127,14 +129,22 @@ _JSON_CHANNELS: dict[str, tuple[str, dict[str, Any]]] = {
                           for name in WRISTS}),
     ),
 }
+CAMERA_TOPIC = "/camera/chest"
+_CAMERA_MESSAGES: dict[CameraFormat, type] = {"h264": CompressedVideo, "jpeg": CompressedImage}
 _PROTO_CHANNELS: dict[str, type] = {
-    "/camera/chest": CompressedImage,
     "/tf": FrameTransforms,
     "/targets": SceneUpdate,
 }
 
 
-def _validate(log: ControlLog, camera_jpegs: list[tuple[float, bytes]]) -> None:
+def _camera_format(camera: list[CameraFrame]) -> CameraFormat:
+    formats = {frame.format for frame in camera}
+    if len(formats) > 1:
+        raise ValueError(f"camera: frames of several formats ({', '.join(sorted(formats))}) in one log")
+    return formats.pop() if formats else "h264"
+
+
+def _validate(log: ControlLog, camera: list[CameraFrame]) -> None:
     """Raise ValueError naming the first bad field, before any file exists (mcap's own errors are opaque)."""
     t = np.asarray(log.t_s)
     if t.ndim != 1:
@@ -159,9 +169,10 @@ def _validate(log: ControlLog, camera_jpegs: list[tuple[float, bytes]]) -> None:
         actual = np.shape(getattr(log, name))
         if actual != shape:
             raise ValueError(f"{name}: expected shape {shape}, got {actual}")
-    for t_frame, _ in camera_jpegs:
-        if not (np.isfinite(t_frame) and t_frame >= 0):
-            raise ValueError(f"camera_jpegs: frame time {t_frame} must be finite and >= 0")
+    _camera_format(camera)
+    for frame in camera:
+        if not (np.isfinite(frame.t_s) and frame.t_s >= 0):
+            raise ValueError(f"camera: frame time {frame.t_s} must be finite and >= 0")
     if log.camera.parent_frame_id not in log.body_names:
         raise ValueError(f"camera: parent frame {log.camera.parent_frame_id!r} is not one of the logged bodies")
 
@@ -193,7 +204,7 @@ def _stamp(ns: int) -> Timestamp:
     return Timestamp(seconds=ns // 1_000_000_000, nanos=ns % 1_000_000_000)
 
 
-def _messages(log: ControlLog, camera_jpegs: list[tuple[float, bytes]]) -> list[tuple[int, str, bytes]]:
+def _messages(log: ControlLog, camera_frames: list[CameraFrame]) -> list[tuple[int, str, bytes]]:
     """Every message as (log time ns, topic, payload); numpy goes to Python lists once per array."""
     times = [_to_ns(t) for t in _floats(log.t_s)]
     names = list(log.joint_names)
@@ -266,22 +277,23 @@ def _messages(log: ControlLog, camera_jpegs: list[tuple[float, bytes]]) -> list[
             entity = SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id="ee_targets", spheres=spheres)
             out.append((ns, "/targets", SceneUpdate(entities=[entity]).SerializeToString()))
 
-    for t_frame, jpeg in camera_jpegs:
-        ns = _to_ns(float(t_frame))
-        image = CompressedImage(timestamp=_stamp(ns), frame_id=camera.frame_id, data=jpeg, format="jpeg")
-        out.append((ns, "/camera/chest", image.SerializeToString()))
+    for frame in camera_frames:
+        ns = _to_ns(float(frame.t_s))
+        message = _CAMERA_MESSAGES[frame.format](timestamp=_stamp(ns), frame_id=camera.frame_id, data=frame.data,
+                                                 format=frame.format)
+        out.append((ns, CAMERA_TOPIC, message.SerializeToString()))
     # Stable sort: time order keeps chunk time ranges disjoint; ties keep the per-step topic order.
     out.sort(key=lambda message: message[0])
     return out
 
 
-def _register_channels(writer: Writer) -> dict[str, int]:
+def _register_channels(writer: Writer, camera: CameraFormat) -> dict[str, int]:
     """All channels up front, so a topic with no messages (no camera) still shows in the summary."""
     channels: dict[str, int] = {}
     for topic, (schema_name, schema) in _JSON_CHANNELS.items():
         schema_id = writer.register_schema(name=schema_name, encoding="jsonschema", data=json.dumps(schema).encode())
         channels[topic] = writer.register_channel(topic=topic, message_encoding="json", schema_id=schema_id)
-    for topic, message_class in _PROTO_CHANNELS.items():
+    for topic, message_class in {CAMERA_TOPIC: _CAMERA_MESSAGES[camera], **_PROTO_CHANNELS}.items():
         schema_id = writer.register_schema(
             name=message_class.DESCRIPTOR.full_name,
             encoding="protobuf",
@@ -317,15 +329,16 @@ def _atomic_write(path: Path, fill: Callable[[Writer], None], metadata: Mapping[
 
 
 def write_episode_mcap(
-    path: Path, log: ControlLog, camera_jpegs: list[tuple[float, bytes]], metadata: Mapping[str, Any]
+    path: Path, log: ControlLog, camera: list[CameraFrame], metadata: Mapping[str, Any]
 ) -> Path:
-    """Write ``log``, the chest camera's (t_s, JPEG bytes) frames and ``metadata`` (JSON values, kept typed:
-    ``mcap_metadata``) to ``path``; returns ``path``. Bad input raises ValueError before any file exists."""
-    _validate(log, camera_jpegs)
-    messages = _messages(log, camera_jpegs)
+    """Write ``log``, the chest camera's encoded frames (``camera_stream``: H.264 or JPEG, one format) and
+    ``metadata`` (JSON values, kept typed: ``mcap_metadata``) to ``path``; returns ``path``. Bad input raises
+    ValueError before any file exists."""
+    _validate(log, camera)
+    messages = _messages(log, camera)
 
     def fill(writer: Writer) -> None:
-        channels = _register_channels(writer)
+        channels = _register_channels(writer, _camera_format(camera))
         sequences = dict.fromkeys(channels, 0)
         for ns, topic, data in messages:
             writer.add_message(

@@ -29,13 +29,13 @@ from opt2vla.control.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.control.observations import LEAD_TIMES_S, actor_columns
 from opt2vla.control.references import ReferenceLibrary, ReferenceSample
 from opt2vla.control.rollout import Actor, run_first_episodes
+from opt2vla.dataset.camera_stream import CameraEncoder, CameraFrame
 from opt2vla.dataset.mcap_log import ControlLog
 from opt2vla.evaluation.protocol import EpisodeTrace
 from opt2vla.geometry import quat_to_matrix
 from opt2vla.rollouts.recorder import (
     SimulationViews,
     control_log,
-    jpeg_bytes,
     log_row,
     robot_body_ids,
     state_vector,
@@ -64,7 +64,7 @@ class ClosedLoopRun:
 
     trace: EpisodeTrace
     log: ControlLog | None = None
-    jpegs: list[tuple[float, bytes]] = field(default_factory=list)
+    camera: list[CameraFrame] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -123,7 +123,8 @@ class _ClosedLoop:
         self.log = log
         self.bodies = robot_body_ids(env.sim.model)
         self.rows: list[dict[str, list]] = [{} for _ in range(env.num_envs)]
-        self.jpegs: list[list[tuple[float, bytes]]] = [[] for _ in range(env.num_envs)]
+        inference_hz = 1.0 / (COMMANDS_PER_INFERENCE * CONTROL_STEPS_PER_COMMAND * CONTROL_DT_S)
+        self.encoders = [CameraEncoder(inference_hz) for _ in range(env.num_envs)]
 
     def close(self) -> None:
         if self.camera is not None:
@@ -141,7 +142,7 @@ class _ClosedLoop:
             model, data = self.views(e)
             image = self.camera.render(data, model).copy()
             if self.log:
-                self.jpegs[e].append((self.step * CONTROL_DT_S, jpeg_bytes(image)))
+                self.encoders[e].add(self.step * CONTROL_DT_S, image)
             frames.append(torch.from_numpy(image).permute(2, 0, 1))
         return torch.stack(frames)
 
@@ -221,5 +222,5 @@ def run_closed_loop(skill: str, library: ReferenceLibrary, controller: Actor, pl
             scene=library.scenes[episode.trajectory] | {"appearance": episode.appearance},
             terminated_early=outcome.fell)
         runs.append(ClosedLoopRun(trace, control_log(loop.rows[e], env.sim.model, loop.bodies) if log else None,
-                                  loop.jpegs[e]))
+                                  loop.encoders[e].close()))
     return runs

@@ -9,18 +9,17 @@ fall is recorded and marked).
 
 from __future__ import annotations
 
-import io
 import json
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-from PIL import Image
 
 from opt2vla.control.env import ForceTrackingEnv, in_base_frame
 from opt2vla.control.force_tracking import EVALUATION_RANDOMIZATION
 from opt2vla.control.references import ReferenceLibrary, ReferenceSample
 from opt2vla.control.rollout import Actor, run_first_episodes
+from opt2vla.dataset.camera_stream import CameraEncoder, CameraFormat, CameraFrame
 from opt2vla.dataset.mcap_log import ControlLog
 from opt2vla.robot import g1_constants as g1
 from opt2vla.sim.batched import CONTROL_DT_S, BatchedSim, Sensing
@@ -31,7 +30,6 @@ from schemas.control import ControlEnvConfig, Variant
 from schemas.dataset import DATASET_FPS, band_of
 
 CONTROL_STEPS_PER_FRAME = int(round(1.0 / (DATASET_FPS * CONTROL_DT_S)))
-JPEG_QUALITY = 85
 
 
 @dataclass(frozen=True)
@@ -54,7 +52,7 @@ class RecordedEpisode:
     seed: int
     frames: dict[str, np.ndarray]  # 50 Hz: "image" (F, H, W, 3) uint8, then the float vectors of schemas.dataset
     control: ControlLog  # 200 Hz
-    jpegs: list[tuple[float, bytes]]
+    camera: list[CameraFrame]  # 50 Hz, encoded for the MCAP log
     fell: bool
     success: bool
     force_mae_n: float | None
@@ -74,7 +72,7 @@ class RecordedEpisode:
         return {"episode": self.spec.index, "attempt": self.spec.attempt, "skill": self.skill, "prompt": self.prompt,
                 "band": self.band, "target_force_n": self.target_force_n, "trajectory": self.spec.trajectory,
                 "scene": self.scene, "appearance": self.spec.appearance, "box_mass_kg": self.scene.get("box_mass_kg"),
-                "table_height_m": self.scene.get("table_height_m"), "seed": self.seed, "frames": len(self.jpegs),
+                "table_height_m": self.scene.get("table_height_m"), "seed": self.seed, "frames": len(self.camera),
                 "fell": self.fell, "success": self.success, "force_mae_n": self.force_mae_n,
                 "measured_force_n": self.measured_force_n, **self.metadata}
 
@@ -112,12 +110,6 @@ def control_log(rows: dict[str, list], model: mujoco.MjModel, bodies: np.ndarray
         body_quat=log["body_quat"])
 
 
-def jpeg_bytes(image: np.ndarray) -> bytes:
-    out = io.BytesIO()
-    Image.fromarray(image).save(out, format="JPEG", quality=JPEG_QUALITY)
-    return out.getvalue()
-
-
 class SimulationViews:
     """Each simulation's model (fetched once: a batch model copy costs ~50 ms) and a reused data refreshed per step."""
 
@@ -130,9 +122,9 @@ class SimulationViews:
 
 
 def record_batch(skill: str, library: ReferenceLibrary, act: Actor, specs: list[EpisodeSpec], seed: int,
-                 metadata: dict | None = None) -> list[RecordedEpisode]:
+                 metadata: dict | None = None, camera_format: CameraFormat = "h264") -> list[RecordedEpisode]:
     """Run ``specs`` at once (one simulation each) with ``act`` in the loop (the FCT student, or the teacher) and
-    record every episode."""
+    record every episode (the MCAP log's camera as ``camera_format``)."""
     trajectories = np.array([s.trajectory for s in specs])
     env = ForceTrackingEnv(skill, library, Variant.FCT, len(specs),
                            ControlEnvConfig(randomization=EVALUATION_RANDOMIZATION), seed=seed, n_workers=1,
@@ -143,14 +135,14 @@ def record_batch(skill: str, library: ReferenceLibrary, act: Actor, specs: list[
     box_body = None if object_body is None else model.body(object_body).id
     logs: list[dict[str, list]] = [dict() for _ in specs]
     frames: list[dict[str, list]] = [dict() for _ in specs]
-    jpegs: list[list[tuple[float, bytes]]] = [[] for _ in specs]
+    encoders = [CameraEncoder(DATASET_FPS, camera_format) for _ in specs]
     camera = CameraRenderer(model)
     views = SimulationViews(env.sim)
     targets = library.target_force_n[trajectories]
 
     def capture(step: int, s: Sensing, ref: ReferenceSample, alive: np.ndarray) -> None:
         _capture(views, s, ref, step * CONTROL_DT_S, alive, robot_bodies, box_body,
-                 camera if step % CONTROL_STEPS_PER_FRAME == 0 else None, logs, frames, jpegs, targets)
+                 camera if step % CONTROL_STEPS_PER_FRAME == 0 else None, logs, frames, encoders, targets)
 
     try:
         capture(0, env.sim.sense(), env.current_references(), np.ones(len(specs), dtype=bool))
@@ -158,13 +150,14 @@ def record_batch(skill: str, library: ReferenceLibrary, act: Actor, specs: list[
     finally:
         camera.close()
         env.close()
+        encoded = [encoder.close() for encoder in encoders]
     episodes = []
     for e, (spec, outcome) in enumerate(zip(specs, outcomes, strict=True)):
         scene = json.loads(json.dumps(library.scenes[spec.trajectory] | {"appearance": spec.appearance}))
         control = control_log(logs[e], model, robot_bodies)
         episodes.append(RecordedEpisode(
             spec=spec, skill=skill, target_force_n=float(targets[e]), scene=scene, seed=seed,
-            frames={k: np.asarray(v) for k, v in frames[e].items()}, control=control, jpegs=jpegs[e],
+            frames={k: np.asarray(v) for k, v in frames[e].items()}, control=control, camera=encoded[e],
             fell=outcome.fell, success=outcome.success, force_mae_n=outcome.mae_n,
             measured_force_n=float(np.mean(outcome.measured_n)) if outcome.measured_n else None,
             metadata=dict(metadata or {})))
@@ -173,7 +166,7 @@ def record_batch(skill: str, library: ReferenceLibrary, act: Actor, specs: list[
 
 def _capture(views: SimulationViews, s: Sensing, ref, t_s: float, which: np.ndarray, robot_bodies: np.ndarray,
              box_body: int | None, camera: CameraRenderer | None, logs: list[dict], frames: list[dict],
-             jpegs: list[list], target_force_n: np.ndarray) -> None:
+             encoders: list[CameraEncoder], target_force_n: np.ndarray) -> None:
     """Append the 200 Hz log row of every recorded simulation and, with ``camera``, its 50 Hz dataset frame."""
     ee_target_local = in_base_frame(ref.ee_pos, s.base_pos, s.base_quat)
     ee_local = in_base_frame(s.ee_pos, s.base_pos, s.base_quat)
@@ -188,7 +181,7 @@ def _capture(views: SimulationViews, s: Sensing, ref, t_s: float, which: np.ndar
         if camera is None:
             continue
         image = camera.render(data, model).copy()
-        jpegs[e].append((t_s, jpeg_bytes(image)))
+        encoders[e].add(t_s, image)
         frame = {
             "image": image,
             "observation.state": state[e],

@@ -14,6 +14,7 @@ from opt2vla.dataset.lerobot_writer import G1_LAYOUT, write_episodes
 from opt2vla.dataset.mcap_log import shard_log_name, write_episode_mcap
 from opt2vla.rollouts.plan import retry
 from opt2vla.rollouts.recorder import EpisodeSpec, record_batch
+from schemas.dataset import CameraFormat
 
 ATTEMPT_FIELDS = ("episode", "attempt", "band", "target_force_n", "trajectory", "success", "fell", "force_mae_n")
 
@@ -25,7 +26,7 @@ def batch_seed(seed: int, shard: int, first_episode: int, attempt: int = 0) -> i
 
 def record_shard(skill: str, shard: int, specs: list[EpisodeSpec], library: ReferenceLibrary, act: Actor,
                  simulations_per_batch: int, seed: int, out: Path, max_attempts: int = 1,
-                 metadata: dict | None = None) -> tuple[list[dict], list[dict]]:
+                 metadata: dict | None = None, camera_format: CameraFormat = "h264") -> tuple[list[dict], list[dict]]:
     """Record ``specs`` into ``out`` (which must not hold a shard yet), success-gated: each slot is attempted until
     an episode succeeds, at most ``max_attempts`` times (``plan.retry``: a new seed and another trajectory of the
     band). Only successful episodes are written. Returns the written episodes' metadata rows, in the order their
@@ -48,12 +49,12 @@ def record_shard(skill: str, shard: int, specs: list[EpisodeSpec], library: Refe
             for b in range(0, len(tried), simulations_per_batch):
                 batch = tried[b: b + simulations_per_batch]
                 for ep in record_batch(skill, library, act, batch, batch_seed(seed, shard, b, attempt),
-                                       metadata=metadata):
+                                       metadata=metadata, camera_format=camera_format):
                     attempts.append({k: ep.summary()[k] for k in ATTEMPT_FIELDS})
                     if not ep.success:
                         pending.append(ep.spec)
                         continue
-                    write_episode_mcap(out / "mcap" / shard_log_name(skill, ep.spec.index), ep.control, ep.jpegs,
+                    write_episode_mcap(out / "mcap" / shard_log_name(skill, ep.spec.index), ep.control, ep.camera,
                                        ep.summary())
                     summaries.append(ep.summary())
                     yield ep.frames, ep.prompt

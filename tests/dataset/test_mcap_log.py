@@ -16,6 +16,7 @@ from PIL import Image
 
 from opt2vla.dataset import mcap_log
 from opt2vla.dataset.camera_frame import chest_camera_mount
+from opt2vla.dataset.camera_stream import CameraEncoder, CameraFrame, decode_h264
 from opt2vla.dataset.mcap_log import (
     EE_NAMES,
     LOG_EPOCH_NS,
@@ -54,21 +55,29 @@ def _log() -> ControlLog:
     )
 
 
-def _jpegs() -> list[tuple[float, bytes]]:
-    frames = []
+def _images() -> list[np.ndarray]:
+    """A bright square moving over a gradient: frames a video codec must tell apart."""
+    y, x = np.mgrid[0:24, 0:32]
+    images = []
     for i in range(FRAMES):
-        pixels = np.full((24, 32, 3), 20 * i, dtype=np.uint8)
-        buffer = io.BytesIO()
-        Image.fromarray(pixels).save(buffer, format="JPEG")
-        frames.append((i * 0.02, buffer.getvalue()))
-    return frames
+        image = np.stack([x * 8, y * 10, np.full_like(x, 40 * (i % 6))], -1).astype(np.uint8)
+        image[4:12, 2 + 2 * i: 10 + 2 * i] = 250
+        images.append(image)
+    return images
+
+
+def _camera(format: str = "h264") -> list[CameraFrame]:
+    encoder = CameraEncoder(fps=50, format=format)
+    for i, image in enumerate(_images()):
+        encoder.add(i * 0.02, image)
+    return encoder.close()
 
 
 @pytest.fixture(scope="module")
-def episode(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, ControlLog, list[tuple[float, bytes]]]:
-    log, jpegs = _log(), _jpegs()
-    path = write_episode_mcap(tmp_path_factory.mktemp("mcap") / "episode.mcap", log, jpegs, METADATA)
-    return path, log, jpegs
+def episode(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, ControlLog, list[CameraFrame]]:
+    log, camera = _log(), _camera()
+    path = write_episode_mcap(tmp_path_factory.mktemp("mcap") / "episode.mcap", log, camera, METADATA)
+    return path, log, camera
 
 
 def _json_messages(path: Path, topic: str) -> list[tuple[int, dict]]:
@@ -89,7 +98,7 @@ def test_schemas_and_counts(episode):
     by_encoding = {"protobuf": set(), "jsonschema": set()}
     for schema in summary.schemas.values():
         by_encoding[schema.encoding].add(schema.name)
-    assert by_encoding["protobuf"] == {"foxglove.CompressedImage", "foxglove.FrameTransforms", "foxglove.SceneUpdate"}
+    assert by_encoding["protobuf"] == {"foxglove.CompressedVideo", "foxglove.FrameTransforms", "foxglove.SceneUpdate"}
     json_topics = {c.topic for c in summary.channels.values() if c.message_encoding == "json"}
     assert json_topics == {"/joint_states", "/command", "/palm_force", "/contact_force", "/wrist_wrench"}
     assert read_topics(path) == {
@@ -164,18 +173,51 @@ def test_targets_are_spheres_every_fourth_step(episode):
     ]
 
 
-def test_jpegs_round_trip(episode):
-    path, _, jpegs = episode
+def test_the_camera_is_h264_one_access_unit_per_message_and_every_frame_decodes(episode):
+    path, _, camera = episode
     messages = _proto_messages(path, "/camera/chest")
-    assert [(t, image.data) for t, image in messages] == [(LOG_EPOCH_NS + round(t * 1e9), data) for t, data in jpegs]
-    image = messages[0][1]
+    assert [(t, video.data) for t, video in messages] == [(LOG_EPOCH_NS + round(f.t_s * 1e9), f.data) for f in camera]
+    assert {(video.format, video.frame_id) for _, video in messages} == {("h264", "chest_camera_optical")}
+    assert all(video.timestamp.ToNanoseconds() == t for t, video in messages)
+    decoded = decode_h264([CameraFrame(0.0, video.data, "h264") for _, video in messages])
+    assert len(decoded) == FRAMES and decoded[0].shape == (24, 32, 3)
+    for original, image in zip(_images(), decoded, strict=True):  # lossy, but the same picture
+        assert np.abs(original.astype(int) - image.astype(int)).mean() < 12
+    assert _keyframes(camera)[0] == 0  # the stream opens with a keyframe and its headers
+
+
+def test_jpeg_camera_is_an_option(tmp_path):
+    camera = _camera("jpeg")
+    path = write_episode_mcap(tmp_path / "jpeg.mcap", _log(), camera, METADATA)
+    [(_, image), *_] = _proto_messages(path, "/camera/chest")
     assert (image.format, image.frame_id) == ("jpeg", "chest_camera_optical")
     assert Image.open(io.BytesIO(image.data)).size == (32, 24)
+    with pytest.raises(ValueError, match="several formats"):
+        write_episode_mcap(tmp_path / "mixed.mcap", _log(), [*camera, *_camera("h264")], METADATA)
+
+
+def _keyframes(frames: list[CameraFrame]) -> list[int]:
+    """The frames holding an IDR slice (NAL type 5), each of which must carry its SPS (type 7) with it."""
+    def types(data: bytes) -> set[int]:
+        return {part[0] & 0x1F for part in data.split(b"\x00\x00\x01")[1:] if part}
+    found = [k for k, f in enumerate(frames) if 5 in types(f.data)]
+    assert all(7 in types(frames[k].data) for k in found)
+    return found
+
+
+def test_a_keyframe_about_every_second():
+    encoder = CameraEncoder(fps=10)
+    y, x = np.mgrid[0:24, 0:32]
+    for i in range(25):
+        encoder.add(i * 0.1, np.stack([x * 8, y * 10, (x + y + i) % 256], -1).astype(np.uint8))
+    frames = encoder.close()
+    assert _keyframes(frames) == [0, 10, 20]
+    assert len(decode_h264(frames[10:])) == 15  # a viewer that seeks to a keyframe decodes from there
 
 
 def test_same_episode_same_bytes(episode, tmp_path):
-    path, log, jpegs = episode
-    again = write_episode_mcap(tmp_path / "again.mcap", log, jpegs, METADATA)
+    path, log, camera = episode
+    again = write_episode_mcap(tmp_path / "again.mcap", log, camera, METADATA)
     assert again.read_bytes() == path.read_bytes()
 
 
@@ -191,12 +233,12 @@ def test_same_episode_same_bytes(episode, tmp_path):
 def test_invalid_input_raises_before_writing(tmp_path, field, value, metadata):
     log = _log() if value is None else dataclasses.replace(_log(), **{field: value})
     with pytest.raises(ValueError, match=field):
-        write_episode_mcap(tmp_path / "bad.mcap", log, _jpegs(), metadata)
+        write_episode_mcap(tmp_path / "bad.mcap", log, _camera(), metadata)
     assert list(tmp_path.iterdir()) == []
 
 
 def test_failed_write_keeps_previous_file_and_no_temp(tmp_path, monkeypatch):
-    path = write_episode_mcap(tmp_path / "episode.mcap", _log(), _jpegs(), METADATA)
+    path = write_episode_mcap(tmp_path / "episode.mcap", _log(), _camera(), METADATA)
     before = path.read_bytes()
 
     def crash(self):
@@ -204,7 +246,7 @@ def test_failed_write_keeps_previous_file_and_no_temp(tmp_path, monkeypatch):
 
     monkeypatch.setattr(mcap_log.Writer, "finish", crash)
     with pytest.raises(OSError, match="disk full"):
-        write_episode_mcap(path, _log(), _jpegs(), METADATA)
+        write_episode_mcap(path, _log(), _camera(), METADATA)
     assert list(tmp_path.iterdir()) == [path]
     assert path.read_bytes() == before
 

@@ -101,12 +101,12 @@ def test_commands_switch_to_the_planner_after_the_initialization_at_5_and_50_hz(
     # the log holds the initialization too, with what was issued
     np.testing.assert_allclose(run.log.force_ref[start:], trace.issued_force_n)
     np.testing.assert_allclose(run.log.palm_force[start:], trace.measured_force_n)
-    assert len(run.jpegs) == len(planner.batches) and run.jpegs[0][0] == pytest.approx(INITIALIZATION_S)
+    assert len(run.camera) == len(planner.batches) and run.camera[0].t_s == pytest.approx(INITIALIZATION_S)
     reference_ee = library.sample(np.array([0]), np.array([0.5]))  # the initialization follows the reference
     np.testing.assert_allclose(run.log.ee_target[99], reference_ee.ee_pos[0], atol=1e-3)
-    path = write_episode_mcap(tmp_path / "episode.mcap", run.log, run.jpegs, {"row": "test"})
+    path = write_episode_mcap(tmp_path / "episode.mcap", run.log, run.camera, {"row": "test"})
     topics = read_topics(path)
-    assert topics["/command"] == steps + start and topics["/camera/chest"] == len(run.jpegs)
+    assert topics["/command"] == steps + start and topics["/camera/chest"] == len(run.camera)
     t_s, measured, issued, _ = palm_force_series(path)
     np.testing.assert_allclose(issued[start:], trace.issued_force_n, atol=1e-6)  # what the diagnostics plot reads
     assert plot_tracking_diagnostics({"wipe": {"firm": path}}, "test", INITIALIZATION_S, tmp_path / "d.png").is_file()

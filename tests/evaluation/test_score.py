@@ -151,7 +151,7 @@ def test_a_released_teacher_episode_scores_as_its_rollout_did(library, tmp_path)
     boundary sample that the log's end time can shift)."""
     [episode] = record_batch("box_pickup", library, teacher_actor, [EpisodeSpec(index=0, trajectory=0, appearance=1)],
                              seed=0)
-    shard = write_episode_mcap(tmp_path / "shard.mcap", episode.control, episode.jpegs, episode.summary())
+    shard = write_episode_mcap(tmp_path / "shard.mcap", episode.control, episode.camera, episode.summary())
     released = relabel_episode_mcap(shard, tmp_path / "episode_000000.mcap",
                                     release_metadata({**episode.summary(), "episode_index": 0}))
     done = CliRunner().invoke(app, ["score", str(released), "--json"])

@@ -4,6 +4,7 @@ control log and metadata agree with the simulation."""
 import numpy as np
 import torch
 
+from opt2vla.dataset.camera_stream import decode_h264
 from opt2vla.dataset.mcap_log import read_topics, write_episode_mcap
 from opt2vla.rollouts.plan import plan_episodes, shards_of
 from opt2vla.rollouts.recorder import CONTROL_STEPS_PER_FRAME, EpisodeSpec, record_batch
@@ -25,7 +26,8 @@ def test_a_recorded_batch_holds_consistent_frames_logs_and_metadata(library, tmp
     for ep, spec in zip(episodes, specs, strict=True):
         n_steps = len(ep.control.t_s)
         n_frames = len(ep.frames["image"])
-        assert n_frames == len(ep.jpegs) == (n_steps - 1) // CONTROL_STEPS_PER_FRAME + 1
+        assert n_frames == len(ep.camera) == (n_steps - 1) // CONTROL_STEPS_PER_FRAME + 1
+        assert [f.t_s for f in ep.camera] == list(ep.control.t_s[::CONTROL_STEPS_PER_FRAME])
         assert ep.frames["image"].shape[1:] == CAMERA_SHAPE and ep.frames["image"].dtype == np.uint8
         assert ep.frames["observation.state"].shape == (n_frames, 78) and ep.frames["action"].shape == (n_frames, 14)
         np.testing.assert_allclose(ep.frames["action"][:, 12:], ep.control.force_ref[::CONTROL_STEPS_PER_FRAME])
@@ -40,7 +42,10 @@ def test_a_recorded_batch_holds_consistent_frames_logs_and_metadata(library, tmp
         assert summary["prompt"] == ("Pick up the box firmly." if spec.trajectory == 0 else
                                      "Pick up the box strongly.")
     assert not np.array_equal(episodes[0].frames["image"][0], episodes[1].frames["image"][0])  # appearances differ
-    path = write_episode_mcap(tmp_path / "e.mcap", episodes[0].control, episodes[0].jpegs, {"skill": "box_pickup"})
+    path = write_episode_mcap(tmp_path / "e.mcap", episodes[0].control, episodes[0].camera, {"skill": "box_pickup"})
     topics = read_topics(path)
     assert topics["/joint_states"] == len(episodes[0].control.t_s)
-    assert topics["/camera/chest"] == len(episodes[0].jpegs)
+    assert topics["/camera/chest"] == len(episodes[0].camera)
+    decoded = decode_h264(episodes[0].camera)  # the MCAP's video is the dataset's frames
+    assert len(decoded) == len(episodes[0].frames["image"])
+    assert np.abs(decoded[-1].astype(int) - episodes[0].frames["image"][-1].astype(int)).mean() < 8
