@@ -29,6 +29,7 @@ from opt2vla.evaluation.closed_loop_report import (
 from opt2vla.evaluation.commanded_teacher import commanded_teacher_actor
 from opt2vla.evaluation.protocol import EpisodeScore, score_episode
 from opt2vla.evaluation.scenes import INFERENCE_SEED, SCENES_PER_SKILL, SIMULATOR_SEED, scene_set
+from opt2vla.evaluation.uncertainty import as_json, ordering_tests
 from opt2vla.provenance import stage_version
 from schemas.control import Variant
 from schemas.errors import ConfigError
@@ -158,11 +159,12 @@ def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, var
                        "controller": controller_ref.digest, "library": library_ref.digest,
                        "episodes": [asdict(e) for e in episodes], "seeds": [SIMULATOR_SEED, INFERENCE_SEED]}
                 scores.setdefault(row, {}).setdefault(skill, {})[band] = _cached_batch(out_dir / CACHE_DIR, key, run)
-    table, tracking = closed_loop_table(scores), tracking_table(scores)
+    table, tracking, tests = closed_loop_table(scores), tracking_table(scores), ordering_tests(scores)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "closed_loop.json").write_text(json.dumps(table, indent=1))
     (out_dir / "closed_loop_tracking.json").write_text(json.dumps(tracking, indent=1))
-    (out_dir / "closed_loop.md").write_text(markdown(table, tracking))
+    (out_dir / "closed_loop_orderings.json").write_text(json.dumps(as_json(tests), indent=1))
+    (out_dir / "closed_loop.md").write_text(markdown(table, tracking, tests))
     (out_dir / "closed_loop_episodes.json").write_text(json.dumps(
         {row: {skill: {band: [asdict(s) | {"joint": s.joint} for s in b] for band, b in by_band.items()}
                for skill, by_band in by_skill.items()} for row, by_skill in scores.items()}))

@@ -88,6 +88,37 @@ def eval_vla_offline(
     console.print(f"written to {out_dir}/: vla_offline.json, vla_offline.md, vla_offline.png, vla_provenance.json")
 
 
+@eval_app.command("compare")
+def eval_compare(
+    files: Annotated[list[Path], typer.Argument(help=(
+        "closed_loop_episodes.json files of `eval vla` runs on one release (a row in two files: the first's)"),
+        exists=True, dir_okay=False)],
+    as_json: Annotated[bool, typer.Option("--json", help="print the rates and tests as JSON")] = False,
+) -> None:
+    """Joint success with its 95 % interval per row, and the exact McNemar test of each ordering the paper claims
+    (C7 > C6, C6 > C4, C7 > C8, C4 > C2, C7 > C0), paired over the episodes both rows ran.
+
+    Example: opt2vla eval compare results/vla/closed_loop_episodes.json"""
+    from opt2vla.evaluation.closed_loop_report import closed_loop_table, load_scores
+    from opt2vla.evaluation.uncertainty import as_json as tests_json
+    from opt2vla.evaluation.uncertainty import ordering_tests
+
+    scores = load_scores(files)
+    table, tests = closed_loop_table(scores), ordering_tests(scores)
+    rates = {row: {k: by_skill["overall"][k] for k in ("joint", "joint_ci95", "episodes")}
+             for row, by_skill in table.items()}
+    if as_json:
+        print(json.dumps({"rows": rates, "orderings": tests_json(tests)}))
+        return
+    for row, r in rates.items():
+        low, high = r["joint_ci95"]
+        print(f"{row:<15} joint {100 * r['joint']:5.1f} %  [{100 * low:.1f}, {100 * high:.1f}]  n={r['episodes']}")
+    for test in tests:
+        print(test.sentence())
+    if not tests:
+        print("no ordering the paper claims has both of its rows in these files")
+
+
 @eval_app.command("vla")
 def eval_vla(
     preset: PresetOption = "local",

@@ -7,8 +7,9 @@ are over every episode (early-terminated and windowless ones included); ``band``
 
 from __future__ import annotations
 
+import json
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -24,6 +25,7 @@ from opt2vla.evaluation.protocol import (  # noqa: E402
     tracking_errors,
 )
 from opt2vla.evaluation.score import palm_error_series, palm_force_series  # noqa: E402
+from opt2vla.evaluation.uncertainty import PairedTest, wilson_interval  # noqa: E402
 from opt2vla.skills import get_skill  # noqa: E402
 from opt2vla.skills.success import evaluated_hands  # noqa: E402
 
@@ -31,14 +33,32 @@ Scores = dict[str, dict[str, dict[str, list[EpisodeScore]]]]
 PAPER_C7_JOINT = {"box_pickup": 0.767, "shelf_push": 0.70, "wipe": 1.0, "overall": 0.822}
 
 
+def _tuples(value):
+    return tuple(_tuples(v) for v in value) if isinstance(value, list) else value
+
+
+def load_scores(paths: Sequence[Path]) -> Scores:
+    """The rows of ``closed_loop_episodes.json`` files (as ``opt2vla eval vla`` writes them); a row named in two
+    files is taken from the first."""
+    scores: Scores = {}
+    for path in paths:
+        for row, by_skill in json.loads(Path(path).read_text()).items():
+            scores.setdefault(row, {skill: {band: [EpisodeScore(**{k: _tuples(v) for k, v in e.items() if k != "joint"})
+                                                   for e in episodes] for band, episodes in by_band.items()}
+                                        for skill, by_band in by_skill.items()})
+    return scores
+
+
 def _rates(scores: list[EpisodeScore]) -> dict:
     r = success_rates(scores)
     return {"task": r.task, "band": r.task_band, "joint": r.joint, "episodes": r.episodes,
+            "joint_ci95": list(wilson_interval(sum(s.joint for s in scores), len(scores))),
             "terminated_early": r.terminated_early}
 
 
 def closed_loop_table(scores: Scores) -> dict:
-    """``{row: {skill: {gentle|firm|strong|avg: {task, band, joint, ...}}, "overall": {...}}}``."""
+    """``{row: {skill: {gentle|firm|strong|avg: {task, band, joint, joint_ci95, ...}}, "overall": {...}}}``
+    (``joint_ci95``: the Wilson 95 % interval, ``uncertainty.wilson_interval``)."""
     table: dict = {}
     for row, by_skill in scores.items():
         everything = []
@@ -79,14 +99,17 @@ def _num(value: float | None) -> str:
     return "n/a" if value is None else f"{value:.2f}"
 
 
-def markdown(table: dict, tracking: dict) -> str:
+def markdown(table: dict, tracking: dict, tests: Sequence[PairedTest] = ()) -> str:
+    """Tables II-IV, then the paired test of each ordering the paper claims (``uncertainty.ordering_tests``)."""
     skills = [s for s in next(iter(table.values())) if s != "overall"]
     lines = ["### Joint success rate (%), Table II", "",
-             "| Row | " + " | ".join(get_skill(s).title for s in skills) + " | Overall |",
-             "|---" * (len(skills) + 2) + "|"]
+             "| Row | " + " | ".join(get_skill(s).title for s in skills) + " | Overall | 95 % CI (Wilson) | n |",
+             "|---" * (len(skills) + 4) + "|"]
     for row, by_skill in table.items():
+        overall = by_skill["overall"]
+        low, high = overall["joint_ci95"]
         lines.append(f"| {row} | " + " | ".join(_pct(by_skill[s]["avg"]["joint"]) for s in skills)
-                     + f" | {_pct(by_skill['overall']['joint'])} |")
+                     + f" | {_pct(overall['joint'])} | {_pct(low)}–{_pct(high)} | {overall['episodes']} |")
     lines += ["", "### Per prompt (task / + band / joint, %), Table III", "",
               "| Row | Task | Gentle | Firm | Strong | Avg. |", "|---|---|---|---|---|---|"]
     for row, by_skill in table.items():
@@ -105,6 +128,9 @@ def markdown(table: dict, tracking: dict) -> str:
             "`oracle`: the FCT controller driven by the reference commands; `oracle_teacher`: the privileged "
             "teacher on the same references; `C7_teacher`: C7's commands executed by that teacher (the planner with "
             f"a controller that tracks its commands). Paper's C7 joint SR: {PAPER_C7_JOINT}.")
+    if tests:
+        lines += ["", "### The paper's orderings, paired over the same episodes", "",
+                  *[f"- {test.sentence()}" for test in tests]]
     return "\n".join(lines) + f"\n\n{note}\n"
 
 

@@ -61,7 +61,7 @@ def test_tables_count_every_episode_and_table_iv_only_windows(tmp_path) -> None:
     scores = {"C7": {"wipe": {"gentle": episodes[:2], "firm": episodes[2:], "strong": episodes[:1]}}}
     table = closed_loop_table(scores)
     assert table["C7"]["wipe"]["firm"] == {"task": 0.0, "band": 0.0, "joint": 0.0, "episodes": 2,
-                                          "terminated_early": 1}
+                                          "joint_ci95": [0.0, pytest.approx(0.6576, abs=1e-4)], "terminated_early": 1}
     assert table["C7"]["wipe"]["avg"]["joint"] == pytest.approx(2 / 5) and table["C7"]["overall"]["episodes"] == 5
     assert table["C7"]["wipe"]["avg"]["band"] == pytest.approx(2 / 5)  # cumulative: task and band
     tracking = tracking_table(scores)
