@@ -94,17 +94,26 @@ def eval_compare(
         "closed_loop_episodes.json files of `eval vla` runs on one release (a row in two files: the first's)"),
         exists=True, dir_okay=False)],
     as_json: Annotated[bool, typer.Option("--json", help="print the rates and tests as JSON")] = False,
+    out: Annotated[Path | None, typer.Option(help=(
+        "also write closed_loop.json, closed_loop_orderings.json and closed_loop.md (Tables II-IV with the "
+        "intervals and tests) into this folder"))] = None,
 ) -> None:
     """Joint success with its 95 % interval per row, and the exact McNemar test of each ordering the paper claims
     (C7 > C6, C6 > C4, C7 > C8, C4 > C2, C7 > C0), paired over the episodes both rows ran.
 
     Example: opt2vla eval compare results/vla/closed_loop_episodes.json"""
-    from opt2vla.evaluation.closed_loop_report import closed_loop_table, load_scores
+    from opt2vla.evaluation.closed_loop_report import closed_loop_table, load_scores, markdown, tracking_table
     from opt2vla.evaluation.uncertainty import as_json as tests_json
     from opt2vla.evaluation.uncertainty import ordering_tests
 
+    out_dir = check_writable(out, folder=True, what="the output folder") if out is not None else None
     scores = load_scores(files)
     table, tests = closed_loop_table(scores), ordering_tests(scores)
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "closed_loop.json").write_text(json.dumps(table, indent=1))
+        (out_dir / "closed_loop_orderings.json").write_text(json.dumps(tests_json(tests), indent=1))
+        (out_dir / "closed_loop.md").write_text(markdown(table, tracking_table(scores), tests))
     rates = {row: {k: by_skill["overall"][k] for k in ("joint", "joint_ci95", "episodes")}
              for row, by_skill in table.items()}
     if as_json:
