@@ -4,6 +4,7 @@ supervision) and its domain randomization."""
 from __future__ import annotations
 
 from enum import StrEnum
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -32,6 +33,9 @@ class Randomization(BaseModel):
     motor_strength: tuple[float, float] = (0.95, 1.05)
     pd_gain_factor: tuple[float, float] = (0.9, 1.1)
     reset_joint_pos_std_rad: float = Field(0.03, ge=0)
+    reset_noise_joints: Literal["all", "arms_and_legs", "arms"] = Field("all", description=(
+        "the joints whose reset position is perturbed: all (training, rollouts, Table I), or the closed-loop "
+        "protocol's arms and legs (pickup, wiping) and arms only, legs at the prescribed posture (shelf)"))
     reset_joint_vel_std_rad_s: float = Field(0.06, ge=0)
     reset_root_vel_std_m_s: float = Field(0.05, ge=0)
     gravity_factor: tuple[float, float] = (0.9, 1.1)

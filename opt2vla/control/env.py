@@ -31,6 +31,12 @@ from opt2vla.skills import get_skill
 from schemas.control import ControlEnvConfig, Variant
 
 N_JOINTS = len(g1.JOINT_NAMES)
+RESET_NOISE_MASKS = {
+    "all": np.ones(N_JOINTS),
+    "arms_and_legs": np.array([j not in g1.WAIST_JOINT_NAMES for j in g1.JOINT_NAMES], dtype=float),
+    "arms": np.array([j in g1.ARM_JOINT_NAMES for j in g1.JOINT_NAMES], dtype=float),
+}
+"""Which joints' reset positions get noise (``Randomization.reset_noise_joints``)."""
 IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
 
 
@@ -127,8 +133,8 @@ class ForceTrackingEnv(VecEnv):
         self._trajectory[ids] = [self.rng.choice(self._trajectories_of[self._scene_of_env[i]]) for i in ids]
         self._t[ids] = 0.0
         ref = self.library.sample(self._trajectory[ids], self._t[ids])
-        qpos = np.concatenate([ref.base_pos, ref.base_quat,
-                               ref.joint_pos + self.rng.normal(0, dr.reset_joint_pos_std_rad, (n, N_JOINTS))], 1)
+        noise = self.rng.normal(0, dr.reset_joint_pos_std_rad, (n, N_JOINTS)) * RESET_NOISE_MASKS[dr.reset_noise_joints]
+        qpos = np.concatenate([ref.base_pos, ref.base_quat, ref.joint_pos + noise], 1)
         qvel = np.concatenate([self.rng.normal(0, dr.reset_root_vel_std_m_s, (n, 6)),
                                self.rng.normal(0, dr.reset_joint_vel_std_rad_s, (n, N_JOINTS))], 1)
         self.sim.set_robot_state(ids, qpos, qvel)

@@ -53,6 +53,7 @@ class ReferenceLibrary:
         first_rows = [int(np.flatnonzero(ids == tid)[0]) for tid in self.trajectory_ids]
         self.target_force_n = np.asarray(table.column("target_force_n").to_pylist())[first_rows]
         self.scenes = [json.loads(table.column("scene_json")[i].as_py()) for i in first_rows]
+        self.stroke_angles_deg = np.asarray(table.column("stroke_angle_deg").to_pylist(), dtype=float)[first_rows]
         t = np.asarray(table.column("t_s").to_pylist())
         self.knot_dt_s = float(np.median(np.diff(t[ids == self.trajectory_ids[0]])))
         columns = {name: np.asarray(table.column(name).to_pylist(), dtype=float)

@@ -44,7 +44,7 @@ from opt2vla.sim.batched import CONTROL_DT_S, Sensing
 from opt2vla.sim.render import CameraRenderer
 from opt2vla.skills import get_skill
 from opt2vla.vla.samples import STATE_KEY
-from schemas.control import ControlEnvConfig, Variant
+from schemas.control import ControlEnvConfig, Randomization, Variant
 from schemas.dataset import CAMERA_KEY, DATASET_FPS
 from schemas.vla import CHUNK, HISTORY_SPACING_FRAMES
 
@@ -55,6 +55,13 @@ HISTORY = 10
 Planner = Callable[[dict], torch.Tensor]
 """A batch (``observation.state`` (B, 10, 78) raw history at 200 ms spacing, the chest image (B, 3, 240, 320) uint8,
 ``task`` prompts) -> a chunk (B, 16, 14) of actions in the release's units (``Opt2VlaPolicy.predict_action_chunk``)."""
+
+
+def protocol_randomization(skill: str) -> Randomization:
+    """The appendix's resets, everything else off: 0.03 rad on the arm and leg joints' positions (shelf: arms only,
+    its legs at the prescribed posture), velocities perturbed on every joint and the base."""
+    return EVALUATION_RANDOMIZATION.model_copy(
+        update={"reset_noise_joints": "arms" if skill == "shelf_push" else "arms_and_legs"})
 
 
 @dataclass(frozen=True)
@@ -199,7 +206,7 @@ def run_closed_loop(skill: str, library: ReferenceLibrary, controller: Actor, pl
     same seed). With ``log``, each run also holds its MCAP-ready log."""
     horizon = HorizonLibrary(library, get_skill(skill).horizon_after_reference_s)
     trajectories = np.array([e.trajectory for e in episodes])
-    config = ControlEnvConfig(randomization=EVALUATION_RANDOMIZATION, max_ee_error_m=math.inf)
+    config = ControlEnvConfig(randomization=protocol_randomization(skill), max_ee_error_m=math.inf)
     env = ForceTrackingEnv(skill, horizon, Variant.FCT, len(episodes), config, seed=seed, n_workers=1,
                            trajectories=trajectories, scene_overrides=[{"appearance": e.appearance} for e in episodes])
     loop = _ClosedLoop(env, controller, planner, [e.prompt for e in episodes], log)

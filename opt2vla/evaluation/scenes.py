@@ -1,7 +1,9 @@
 """The closed-loop evaluation's scene set, as the appendix defines it: ten reference-defined scenes per skill, each of
 the skill's five appearances assigned to two of them, and the three prompts of a scene run from the same reset.
 
-A scene is one placement of the skill's reference library (its TO scene: pose, mass, table height); the reference
+A scene is one placement of the skill's reference library (its TO scene: pose, mass, table height, and for wiping
+the stroke direction, so ten wipe scenes are ten distinct height and direction pairs where the grid has them); the
+reference
 trajectory of each prompt is that placement's trajectory whose force is nearest the middle of the prompt's nominal
 band (it gives the 1.8 s initialization's commands and the oracle's). Only placements with a reference in every
 prompt's nominal band are scenes, when the library has any: a 2 kg pickup box needs 10 N per hand, above the gentle
@@ -39,7 +41,8 @@ def scene_set(skill: str, library: ReferenceLibrary,
               scenes: int = SCENES_PER_SKILL) -> dict[str, list[ClosedLoopEpisode]]:
     """Per prompt band, the ``scenes`` episodes in scene order (scene k of every band shares placement,
     appearance and, run with the same seed, its reset)."""
-    keys = [json.dumps({k: v for k, v in s.items() if k != "appearance"}, sort_keys=True) for s in library.scenes]
+    keys = [json.dumps([{k: v for k, v in s.items() if k != "appearance"}, float(angle)], sort_keys=True)
+            for s, angle in zip(library.scenes, library.stroke_angles_deg, strict=True)]
     bands = [band_of(float(force)) for force in library.target_force_n]
     placements = list(dict.fromkeys(keys))
     every_prompt = [p for p in placements if {b for k, b in zip(keys, bands, strict=True) if k == p} == set(BANDS)]

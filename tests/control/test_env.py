@@ -163,3 +163,24 @@ def test_joint_position_noise_is_drawn_per_environment(library):
     finally:
         env.close()
 
+
+
+@pytest.mark.parametrize(("joints", "noisy"), [("all", ("leg", "waist", "arm")), ("arms_and_legs", ("leg", "arm")),
+                                               ("arms", ("arm",))])
+def test_reset_noise_perturbs_only_the_chosen_joints(library, joints, noisy):
+    from opt2vla.control.force_tracking import EVALUATION_RANDOMIZATION
+    from opt2vla.robot import g1_constants as g1
+    from schemas.control import ControlEnvConfig
+
+    randomization = EVALUATION_RANDOMIZATION.model_copy(update={"reset_noise_joints": joints})
+    env = ForceTrackingEnv("box_pickup", library, Variant.FCT, num_envs=3, seed=0, n_workers=1,
+                           config=ControlEnvConfig(randomization=randomization))
+    try:
+        start = library.sample(env._trajectory, np.zeros(3)).joint_pos
+        moved = np.abs(env.sim.qpos()[:, 7:7 + len(g1.JOINT_NAMES)] - start).max(0) > 1e-6
+    finally:
+        env.close()
+    groups = {"leg": g1.LEG_JOINT_NAMES, "waist": g1.WAIST_JOINT_NAMES, "arm": g1.ARM_JOINT_NAMES}
+    for group, names in groups.items():
+        assert moved[[g1.JOINT_NAMES.index(n) for n in names]].all() == (group in noisy), group
+        assert moved[[g1.JOINT_NAMES.index(n) for n in names]].any() == (group in noisy), group

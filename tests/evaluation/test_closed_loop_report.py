@@ -42,9 +42,22 @@ def test_scenes_are_placements_with_a_reference_for_every_prompt(library) -> Non
     light, heavy = ({**library.scenes[0], "box_mass_kg": mass} for mass in (1.0, 2.0))
     both.scenes = [light, light, light, heavy, heavy]
     both.target_force_n = np.array([3.0, 10.0, 17.0, 10.0, 17.0])
+    both.stroke_angles_deg = np.zeros(5)
     scenes = scene_set("box_pickup", both)
     assert {band: {e.trajectory for e in episodes} for band, episodes in scenes.items()} == {
         "gentle": {0}, "firm": {1}, "strong": {2}}
+
+
+def test_a_stroke_direction_makes_its_own_scene(library) -> None:
+    """Two wipe plans at the same height but other stroke directions are two scenes, not one (ties no longer go to
+    the first direction)."""
+    both = copy.copy(library)
+    both.scenes = [library.scenes[0]] * 6
+    both.target_force_n = np.array([3.0, 10.0, 17.0] * 2)
+    both.stroke_angles_deg = np.array([-20.0] * 3 + [20.0] * 3)
+    scenes = scene_set("box_pickup", both)
+    assert [e.trajectory for e in scenes["gentle"]] == [0, 3] * 5
+    assert len({(e.trajectory, e.appearance) for e in scenes["gentle"]}) == 10  # ten distinct scenes
 
 
 def _score(task: bool, band: bool, mean: bool, windows: int = 1, early: bool = False) -> EpisodeScore:
