@@ -23,7 +23,7 @@ STAGE_VERSIONS: dict[str, str] = {
     "release": "release-2",  # the card's schema lists the force vectors and wrenches; was 0.1.0+1ad967657994
     "vla_features": "0.1.0+2858add554d7",
     "vla_training": "0.1.0+edc014947e15",
-    "closed_loop": "closed_loop-3",  # 2: the episode logs' camera as H.264; 3: the appendix's reset noise, wipe scenes by direction
+    "closed_loop": "closed_loop-3",  # 2: the logs' camera as H.264; 3: the appendix's resets, wipe scenes by direction
 }
 """Each artifact stage's version (and the closed-loop evaluation's, which keys its cached batches)."""
 
