@@ -143,7 +143,9 @@ compared, max state difference {validation.get("max_state_abs_diff")}, max video
 
 **Foxglove**: open `DIR/mcap/episode_NNNNNN.mcap` (one per episode, 200 Hz; desktop app *Open local file*, or drop it
 on app.foxglove.dev). Topics: `/joint_states`, `/command` (end-effector targets in the `world` frame, palm force
-references), `/palm_force` (measured vs reference), `/camera/chest` (`foxglove.CompressedImage`), `/tf`
+references), `/palm_force` (measured vs reference), `/contact_force` (each palm's force vector, world frame),
+`/wrist_wrench` (each wrist's F/T sensor, hand frame), `/camera/chest` (`foxglove.CompressedVideo`, H.264, 50 Hz), `/tf`
+at 50 Hz
 (`foxglove.FrameTransforms`: every robot body, the targets and measured end effectors under `world`, and the camera's
 optical frame `chest_camera_optical` under `torso_link`: +z along the view, +x right and +y down in the image),
 `/targets` (`foxglove.SceneUpdate`). Every `frame_id` is a frame on `/tf`. Log times start at {LOG_EPOCH_UTC} (a fixed

@@ -51,7 +51,10 @@ PALMS = ("left_palm", "right_palm")
 WRISTS = ("left_wrist", "right_wrist")
 """Order of the wrist axis of ``wrist_wrench``."""
 TARGETS_EVERY = 4
-"""``/targets`` goes out every 4th control step: 50 Hz at 200 Hz control is plenty for spheres."""
+"""``/targets`` and ``/tf`` go out every 4th control step: 50 Hz (the camera's rate) is plenty for a 3D view, and
+the transforms at 200 Hz were half of a log's bytes."""
+JSON_DECIMALS = 5
+"""JSON signals are rounded to 1e-5 (rad, m, N, N m): full float reprs doubled the log for digits no sensor has."""
 TARGET_DIAMETER_M = 0.05
 WORLD_FRAME = "world"
 LOG_EPOCH_UTC = "2025-01-01T00:00:00Z"
@@ -190,6 +193,11 @@ def _floats(array: np.ndarray) -> Any:
     return np.asarray(array, dtype=float).tolist()
 
 
+def _rounded(array: np.ndarray) -> Any:
+    """`_floats` rounded to ``JSON_DECIMALS`` (for the JSON topics)."""
+    return np.round(np.asarray(array, dtype=float), JSON_DECIMALS).tolist()
+
+
 def _to_ns(t_s: float) -> int:
     """Log time of a time from the episode start."""
     return LOG_EPOCH_NS + round(t_s * 1e9)
@@ -208,10 +216,11 @@ def _messages(log: ControlLog, camera_frames: list[CameraFrame]) -> list[tuple[i
     """Every message as (log time ns, topic, payload); numpy goes to Python lists once per array."""
     times = [_to_ns(t) for t in _floats(log.t_s)]
     names = list(log.joint_names)
-    pos, vel, tau = _floats(log.joint_pos), _floats(log.joint_vel), _floats(log.joint_torque)
+    pos, vel, tau = _rounded(log.joint_pos), _rounded(log.joint_vel), _rounded(log.joint_torque)
     ee_target, ee_pos = _floats(log.ee_target), _floats(log.ee_pos)
-    force_ref, palm_force = _floats(log.force_ref), _floats(log.palm_force)
-    palm_force_vec, wrist_wrench = _floats(log.palm_force_vec), _floats(log.wrist_wrench)
+    command_target = _rounded(log.ee_target)
+    force_ref, palm_force = _rounded(log.force_ref), _rounded(log.palm_force)
+    palm_force_vec, wrist_wrench = _rounded(log.palm_force_vec), _rounded(log.wrist_wrench)
     body_pos, body_quat = _floats(log.body_pos), _floats(log.body_quat)
     ee_frames = [(f"target_{name}", f"measured_{name}") for name in EE_NAMES]
     camera = log.camera
@@ -223,7 +232,8 @@ def _messages(log: ControlLog, camera_frames: list[CameraFrame]) -> list[tuple[i
     for k, ns in enumerate(times):
         joints = {"name": names, "position": pos[k], "velocity": vel[k], "effort": tau[k]}
         out.append((ns, "/joint_states", _json(ns, joints)))
-        targets = {name: dict(zip("xyz", p, strict=True)) for name, p in zip(EE_NAMES, ee_target[k], strict=True)}
+        targets = {name: dict(zip("xyz", p, strict=True)) for name, p in zip(EE_NAMES, command_target[k],
+                                                                               strict=True)}
         command = {"frame_id": WORLD_FRAME, "ee_target": targets,
                    "force_ref": dict(zip(PALMS, force_ref[k], strict=True))}
         out.append((ns, "/command", _json(ns, command)))
@@ -238,6 +248,8 @@ def _messages(log: ControlLog, camera_frames: list[CameraFrame]) -> list[tuple[i
                     for name, w in zip(WRISTS, wrist_wrench[k], strict=True)}
         out.append((ns, "/wrist_wrench", _json(ns, wrenches)))
 
+        if k % TARGETS_EVERY:
+            continue  # /tf and /targets at 50 Hz
         stamp = _stamp(ns)
         transforms = [
             FrameTransform(
@@ -265,17 +277,16 @@ def _messages(log: ControlLog, camera_frames: list[CameraFrame]) -> list[tuple[i
                                          rotation=camera_rotation))
         out.append((ns, "/tf", FrameTransforms(transforms=transforms).SerializeToString()))
 
-        if k % TARGETS_EVERY == 0:
-            spheres = [
-                SpherePrimitive(
-                    pose=Pose(position=Vector3(x=p[0], y=p[1], z=p[2]), orientation=_IDENTITY),
-                    size=Vector3(x=TARGET_DIAMETER_M, y=TARGET_DIAMETER_M, z=TARGET_DIAMETER_M),
-                    color=_TARGET_COLOR,
-                )
-                for p in ee_target[k]
-            ]
-            entity = SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id="ee_targets", spheres=spheres)
-            out.append((ns, "/targets", SceneUpdate(entities=[entity]).SerializeToString()))
+        spheres = [
+            SpherePrimitive(
+                pose=Pose(position=Vector3(x=p[0], y=p[1], z=p[2]), orientation=_IDENTITY),
+                size=Vector3(x=TARGET_DIAMETER_M, y=TARGET_DIAMETER_M, z=TARGET_DIAMETER_M),
+                color=_TARGET_COLOR,
+            )
+            for p in ee_target[k]
+        ]
+        entity = SceneEntity(timestamp=stamp, frame_id=WORLD_FRAME, id="ee_targets", spheres=spheres)
+        out.append((ns, "/targets", SceneUpdate(entities=[entity]).SerializeToString()))
 
     for frame in camera_frames:
         ns = _to_ns(float(frame.t_s))

@@ -19,7 +19,9 @@ from opt2vla.dataset.camera_frame import chest_camera_mount
 from opt2vla.dataset.camera_stream import CameraEncoder, CameraFrame, decode_h264
 from opt2vla.dataset.mcap_log import (
     EE_NAMES,
+    JSON_DECIMALS,
     LOG_EPOCH_NS,
+    TARGETS_EVERY,
     ControlLog,
     read_topics,
     relabel_episode_mcap,
@@ -107,10 +109,15 @@ def test_schemas_and_counts(episode):
         "/palm_force": STEPS,
         "/contact_force": STEPS,
         "/wrist_wrench": STEPS,
-        "/tf": STEPS,
+        "/tf": STEPS // 4,
         "/targets": STEPS // 4,
         "/camera/chest": FRAMES,
     }
+
+
+def _r(values) -> object:
+    """What the JSON topics hold: the log's values to ``JSON_DECIMALS``."""
+    return np.round(np.asarray(values, dtype=float), JSON_DECIMALS).tolist()
 
 
 def test_json_channels_round_trip(episode):
@@ -120,30 +127,31 @@ def test_json_channels_round_trip(episode):
     assert log_time == LOG_EPOCH_NS + round(log.t_s[k] * 1e9)
     assert joints["timestamp"] == {"sec": log_time // 10**9, "nsec": log_time % 10**9}
     assert joints["name"] == list(log.joint_names)
-    assert joints["position"] == log.joint_pos[k].tolist()
-    assert joints["velocity"] == log.joint_vel[k].tolist()
-    assert joints["effort"] == log.joint_torque[k].tolist()
+    assert joints["position"] == _r(log.joint_pos[k])
+    assert joints["velocity"] == _r(log.joint_vel[k])
+    assert joints["effort"] == _r(log.joint_torque[k])
+    assert np.abs(np.array(joints["effort"]) - log.joint_torque[k]).max() <= 0.5 * 10**-JSON_DECIMALS
 
     _, command = _json_messages(path, "/command")[k]
     assert command["frame_id"] == "world"
-    assert command["ee_target"]["right_foot"] == dict(zip("xyz", log.ee_target[k, 3].tolist(), strict=True))
-    assert command["force_ref"] == {"left_palm": log.force_ref[k, 0], "right_palm": log.force_ref[k, 1]}
+    assert command["ee_target"]["right_foot"] == dict(zip("xyz", _r(log.ee_target[k, 3]), strict=True))
+    assert command["force_ref"] == {"left_palm": _r(log.force_ref[k, 0]), "right_palm": _r(log.force_ref[k, 1])}
 
     _, force = _json_messages(path, "/palm_force")[k]
-    assert force["right_palm"] == {"measured": log.palm_force[k, 1], "reference": log.force_ref[k, 1]}
+    assert force["right_palm"] == {"measured": _r(log.palm_force[k, 1]), "reference": _r(log.force_ref[k, 1])}
 
     _, contact = _json_messages(path, "/contact_force")[k]
     assert contact["frame_id"] == "world"
-    assert contact["left_palm"] == dict(zip("xyz", log.palm_force_vec[k, 0].tolist(), strict=True))
+    assert contact["left_palm"] == dict(zip("xyz", _r(log.palm_force_vec[k, 0]), strict=True))
     _, wrench = _json_messages(path, "/wrist_wrench")[k]
-    assert wrench["right_wrist"] == {"force": dict(zip("xyz", log.wrist_wrench[k, 1, :3].tolist(), strict=True)),
-                                     "torque": dict(zip("xyz", log.wrist_wrench[k, 1, 3:].tolist(), strict=True))}
+    assert wrench["right_wrist"] == {"force": dict(zip("xyz", _r(log.wrist_wrench[k, 1, :3]), strict=True)),
+                                     "torque": dict(zip("xyz", _r(log.wrist_wrench[k, 1, 3:]), strict=True))}
 
 
 def test_tf_converts_quaternions_and_adds_ee_frames(episode):
     path, log, _ = episode
-    k = 9
-    log_time, message = _proto_messages(path, "/tf")[k]
+    k = 9 * TARGETS_EVERY  # /tf goes out every TARGETS_EVERY-th step
+    log_time, message = _proto_messages(path, "/tf")[k // TARGETS_EVERY]
     transforms = {t.child_frame_id: t for t in message.transforms}
     ee_frames = {f"{kind}_{ee}" for ee in EE_NAMES for kind in ("target", "measured")}
     assert set(transforms) == set(BODIES) | ee_frames | {"chest_camera_optical"}

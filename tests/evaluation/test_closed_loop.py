@@ -10,7 +10,7 @@ import torch
 from opt2vla.control.observations import actor_columns
 from opt2vla.control.references import ReferenceLibrary
 from opt2vla.control.rollout import teacher_actor
-from opt2vla.dataset.mcap_log import read_topics, write_episode_mcap
+from opt2vla.dataset.mcap_log import TARGETS_EVERY, read_topics, write_episode_mcap
 from opt2vla.evaluation.closed_loop import (
     COMMANDS_PER_INFERENCE,
     CONTROL_STEPS_PER_COMMAND,
@@ -108,9 +108,9 @@ def test_commands_switch_to_the_planner_after_the_initialization_at_5_and_50_hz(
     topics = read_topics(path)
     assert topics["/command"] == steps + start and topics["/camera/chest"] == len(run.camera)
     t_s, measured, issued, _ = palm_force_series(path)
-    np.testing.assert_allclose(issued[start:], trace.issued_force_n, atol=1e-6)  # what the diagnostics plot reads
+    np.testing.assert_allclose(issued[start:], trace.issued_force_n, atol=1e-5)  # what the diagnostics plot reads
     assert plot_tracking_diagnostics({"wipe": {"firm": path}}, "test", INITIALIZATION_S, tmp_path / "d.png").is_file()
     t_s, palm_error = palm_error_series(path)  # rotated into the reset heading: the norms are the log's
-    np.testing.assert_allclose(np.linalg.norm(palm_error, axis=-1),
-                               np.linalg.norm(run.log.ee_pos[:, :2] - run.log.ee_target[:, :2], axis=-1), atol=1e-6)
+    logged = (run.log.ee_pos[:, :2] - run.log.ee_target[:, :2])[::TARGETS_EVERY]  # /tf goes out at 50 Hz
+    np.testing.assert_allclose(np.linalg.norm(palm_error, axis=-1), np.linalg.norm(logged, axis=-1), atol=1e-6)
     assert plot_palm_errors({"wipe": {"firm": path}}, "test", INITIALIZATION_S, tmp_path / "e.png").is_file()
