@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import json
 import os
 import signal
 import socket
@@ -24,6 +25,9 @@ from pathlib import Path
 from flows.lifetime import die_with_parent
 
 STARTUP_TIMEOUT_S = 120.0
+SERVED = "served.json"
+"""``opt2vla serve`` records its server here (in its Prefect home) while it runs, so a stage command started beside
+it runs on that server, and shows in its UI, instead of starting one of its own (25-55 s)."""
 
 
 def prefect_environment(home: Path) -> dict[str, str]:
@@ -81,6 +85,27 @@ def prefect_server(home: Path, port: int | None = None, host: str = "127.0.0.1")
             _drain_logs()
             os.environ.pop("PREFECT_API_URL", None)
             _stop(server)
+
+
+@contextlib.contextmanager
+def recorded_as_served(home: Path, api: str) -> Iterator[None]:
+    """While the block runs, ``home/served.json`` names ``api`` and this process (``running_served``)."""
+    path = home / SERVED
+    path.write_text(json.dumps({"api": api, "pid": os.getpid()}))
+    try:
+        yield
+    finally:
+        path.unlink(missing_ok=True)
+
+
+def running_served(home: Path) -> str | None:
+    """The API URL of an ``opt2vla serve`` running from ``home`` (its process alive, its server healthy), else None."""
+    try:
+        served = json.loads((home / SERVED).read_text())
+        os.kill(int(served["pid"]), 0)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return served["api"] if isinstance(served.get("api"), str) and _healthy(served["api"]) else None
 
 
 @contextlib.contextmanager

@@ -211,9 +211,12 @@ def run_flow(call):
     _quiet_prefect_console()
     from contextlib import nullcontext
 
-    from flows.server import prefect_server
+    from flows.server import prefect_server, running_served
     from opt2vla.cli.progress import ConsoleProgress
 
+    if not os.environ.get("PREFECT_API_URL") and (served := running_served(PREFECT_HOME)):
+        os.environ["PREFECT_API_URL"] = served
+        console.print(f"using the Prefect server of the running `opt2vla serve`: {served.removesuffix('/api')}")
     with prefect_server(PREFECT_HOME), nullcontext() if verbose() else ConsoleProgress(console):
         return call()
 

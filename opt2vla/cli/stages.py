@@ -196,13 +196,14 @@ def serve(
     """Start the Prefect server (UI at http://HOST:PORT) and serve every stage as a deployment; the factory
     deployment rebuilds on SCHEDULE (default: Mondays 03:00)."""
     from flows.deployments import serve_all
-    from flows.server import prefect_server
+    from flows.server import prefect_server, recorded_as_served
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     cron = _checked_schedule(schedule)
     url = open_checked_store(store, None, write=True).url
-    with prefect_server(PREFECT_HOME, port=port, host=host) as api:
-        console.print(f"Prefect UI: {api.removesuffix('/api')}   (Ctrl-C stops the server)")
+    with prefect_server(PREFECT_HOME, port=port, host=host) as api, recorded_as_served(PREFECT_HOME, api):
+        console.print(f"Prefect UI: {api.removesuffix('/api')}   (Ctrl-C stops the server; stage commands started "
+                      "from this folder run on it)")
         serve_all(cron, preset, url)
 
 

@@ -52,6 +52,13 @@ def test_served_factory_runs_from_the_api_then_on_its_schedule_as_a_cache_hit(tm
             assert response.status == 200
         # --schedule off: the scheduler had time to act, and only the API's run exists
         assert [r["state_type"] for r in _factory_runs(served)] == ["COMPLETED"]
+        before = len(served.post("flow_runs/filter", {}))
+        beside = subprocess.run([sys.executable, "-m", "opt2vla.cli", "stage", "to", "--preset", "smoke", "--store",
+                                 str(store_path)], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                                env={k: v for k, v in served.env.items() if k != "PREFECT_API_URL"})
+        assert beside.returncode == 0, beside.stderr[-2000:]
+        assert f"using the Prefect server of the running `opt2vla serve`: {served.ui}" in beside.stderr
+        assert len(served.post("flow_runs/filter", {})) > before  # the stage ran on serve's server: in its UI
     digests = _artifact_digests(store)
 
     with serve(tmp_path, "smoke", store_path, schedule="* * * * *", server_settings=FAST_SCHEDULER) as served:
