@@ -1,6 +1,7 @@
 """The CLI as a user meets it: help everywhere, one clear line on bad input, PNGs and JSON out."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -152,3 +153,21 @@ def test_flow_parameters_refuse_an_unknown_preset_or_skill_before_a_run():
         ReleaseParams(version="latest")
     schema = ToGenerationParams.model_json_schema()["properties"]
     assert schema["preset"]["enum"] == ["smoke", "local", "bench", "paper"]  # a dropdown in the UI's form
+
+
+def test_the_consoles_prefect_logging_config_loads_and_quiets_the_exit_drain(tmp_path):
+    """The logging config the CLI writes for Prefect: valid, its console at warnings, the queue workers' "Still
+    processing items" drain notice at errors only."""
+    import yaml
+
+    script = ("import os; os.environ.pop('PREFECT_LOGGING_SETTINGS_PATH', None); "
+              "from opt2vla.cli.common import _quiet_prefect_console; _quiet_prefect_console(); "
+              "print(os.environ['PREFECT_LOGGING_SETTINGS_PATH'])")
+    env = {k: v for k, v in os.environ.items() if k not in ("OPT2VLA_DEBUG", "OPT2VLA_VERBOSE")}
+    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, env=env,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
+    config = yaml.safe_load(open(done.stdout.strip()))
+    assert config["handlers"]["console"]["level"] == "WARNING"
+    assert config["loggers"]["EventsWorker"] == {"level": "ERROR"} == config["loggers"]["APILogWorker"]
+    assert "prefect" in config["loggers"]  # Prefect's own loggers are kept

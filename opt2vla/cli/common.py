@@ -201,6 +201,9 @@ def _quiet_prefect_console() -> None:
     console_level = "  console:\n    level: 0\n"
     if not verbose() and console_level in text:
         text = text.replace(console_level, "  console:\n    level: WARNING\n")
+    if not verbose():  # their "Still processing items: N remaining" at exit only says that the queues drain
+        text = text.replace("\nloggers:\n", "\nloggers:\n" + "".join(
+            f"  {worker}:\n    level: ERROR\n" for worker in ("EventsWorker", "APILogWorker")), 1)
     path.write_text(text)
     os.environ["PREFECT_LOGGING_SETTINGS_PATH"] = str(path.absolute())
 
