@@ -32,7 +32,7 @@ deployments:
     entrypoint: flows/fct_training.py:fct_training
     description: Force-conditioned PPO controllers (MO / FC / FCT) per skill.
     parameters:
-      params: {preset: local, skills: [wipe, shelf_push, box_pickup], variants: [MO, FC, FCT], store: .factory/store}
+      params: {preset: local, skills: [wipe, shelf_push, box_pickup], variants: [FCT], store: .factory/store}
     work_pool: {name: factory}
 
   - name: rollouts

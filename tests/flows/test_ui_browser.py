@@ -27,6 +27,7 @@ from selenium.common.exceptions import (  # noqa: E402
 from selenium.webdriver.chrome.service import Service  # noqa: E402
 from selenium.webdriver.common.by import By  # noqa: E402
 from selenium.webdriver.common.keys import Keys  # noqa: E402
+from selenium.webdriver.support.ui import Select  # noqa: E402
 
 CHROMEDRIVER = "/usr/bin/chromedriver"  # Debian's chromium-driver (deploy/install-system-deps.sh): no downloads
 RUN_TIMEOUT_S = 600
@@ -81,11 +82,29 @@ def _open_custom_run(driver: webdriver.Chrome, ui: Served, deployment: str) -> N
     _retry(lambda: driver.find_element(By.XPATH, "//input[@type='text']").get_attribute("value"), "the run form")
 
 
+def _field(driver: webdriver.Chrome, label: str):
+    """The first text box or choice (a ``Literal`` parameter) after the form's ``label``."""
+    return driver.find_element(By.XPATH, f"//*[normalize-space(text())='{label} (Optional)']"
+                                         "/following::*[self::textarea or self::select][1]")
+
+
 def _fill(driver: webdriver.Chrome, label: str, value: str) -> None:
-    box = driver.find_element(By.XPATH, f"//*[normalize-space(text())='{label} (Optional)']/following::textarea[1]")
+    box = _field(driver, label)
+    if box.tag_name == "select":  # a choice: the form offers only the allowed values
+        Select(box).select_by_value(value)
+        return
     box.send_keys(Keys.CONTROL, "a")
     box.send_keys(Keys.DELETE)
     box.send_keys(value)
+
+
+def _choose(driver: webdriver.Chrome, label: str, values: list[str]) -> None:
+    """Pick exactly ``values`` in the multiple choice after ``label``."""
+    choice = Select(_field(driver, label))
+    assert {o.get_attribute("value") for o in choice.options} >= set(values)
+    choice.deselect_all()
+    for value in values:
+        choice.select_by_value(value)
 
 
 def _deployment_runs(ui: Served, deployment: str) -> set[str]:
@@ -208,10 +227,7 @@ def test_the_stores_report_opens_in_the_browser_without_errors(browser, factory_
 def test_one_stage_rerun_from_its_form_runs_only_that_skill(browser, ui, tmp_path):
     store = tmp_path / "store"
     _open_custom_run(browser, ui, "to_generation")
-    for skill in ("shelf_push", "box_pickup"):  # keep wipe: remove the other items of the skills list
-        _retry(lambda s=skill: [t for t in browser.find_elements(By.TAG_NAME, "textarea")
-                                if t.get_attribute("value") == s][0]
-               .find_element(By.XPATH, "./following::button[1]").click() or True, f"the {skill} item")
+    _choose(browser, "Skills", ["wipe"])  # the skills are a multiple choice: keep wipe only
     _fill(browser, "Preset", "smoke")
     _fill(browser, "Store", str(store))
     _submit_and_wait(browser, ui, "to_generation", tmp_path, "to_generation")
