@@ -60,5 +60,5 @@ deployments:
     entrypoint: flows/vla_evaluation.py:vla_evaluation
     description: Closed-loop VLA + FCT evaluation with the paper's protocol (Tables II-IV, oracles).
     parameters:
-      params: {preset: local, release: null, variants: null, scenes: 10, out: results/vla, store: .factory/store}
+      params: {preset: local, release: null, variants: null, scenes: 10, out: .runs/vla, store: .factory/store}
     work_pool: {name: factory}

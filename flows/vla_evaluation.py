@@ -19,7 +19,8 @@ class VlaEvaluationParams(StageParams):
     release: str | None = Field(None, description="NAME or NAME@VERSION the variants trained on; default: latest")
     variants: list[str] | None = Field(None, description="C0-C8; default: the preset's")
     scenes: int = Field(SCENES_PER_SKILL, ge=1, description="scenes per skill (the paper's 10)")
-    out: str = Field("results/vla", description="folder for the tables, figures and per-episode scores")
+    out: str = Field(".runs/vla", description=(
+        "folder for the tables, figures and per-episode scores (ignored by git; name results/... to commit)"))
 
 
 DEFAULT_VLA_EVALUATION_PARAMS = VlaEvaluationParams()
