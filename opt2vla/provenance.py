@@ -20,7 +20,8 @@ STAGE_VERSIONS: dict[str, str] = {
     "fct_training": "0.1.0+c37ae48631af",
     "rollouts": "rollouts-4",  # 2: episodes.json in LeRobot's (recording) order (was 0.1.0+d3e1e62158e6);
     # 3: palm force vectors and wrist wrenches in the frames and the log; 4: the MCAP camera as H.264
-    "release": "release-3",  # 2: the card lists force vectors, wrenches (was 0.1.0+1ad967657994); 3: MCAP topics
+    "release": "release-4",  # 2: the card lists force vectors, wrenches (was 0.1.0+1ad967657994); 3: MCAP topics;
+    # 4: no training checkpoints in provenance/
     "vla_features": "0.1.0+2858add554d7",
     "vla_training": "0.1.0+edc014947e15",
     "closed_loop": "closed_loop-3",  # 2: the logs' camera as H.264; 3: the appendix's resets, wipe scenes by direction

@@ -28,7 +28,9 @@ from storage.releases import (
 from tasks.quiet import quiet_media_and_progress
 from tasks.stage import StageArtifact
 
-CONTROLLER_FILES = ("policy.pt", "policy.onnx", "checkpoint.pt")
+CONTROLLER_FILES = ("policy.pt", "policy.onnx")
+"""The recording controllers as the release carries them: deployable (TorchScript, ONNX). Their training checkpoints
+(optimizer state, 4.5 MB each) stay in the controller artifacts that ``provenance/provenance.json`` names by digest."""
 
 
 def _upstream(shards: dict[str, list[ArtifactRef]], libraries: dict[str, ArtifactRef],
