@@ -23,6 +23,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from flows.lifetime import die_with_parent
+from storage.atomic import process_alive
 
 STARTUP_TIMEOUT_S = 120.0
 SERVED = "served.json"
@@ -102,7 +103,8 @@ def running_served(home: Path) -> str | None:
     """The API URL of an ``opt2vla serve`` running from ``home`` (its process alive, its server healthy), else None."""
     try:
         served = json.loads((home / SERVED).read_text())
-        os.kill(int(served["pid"]), 0)
+        if not process_alive(int(served["pid"])):
+            return None
     except (OSError, ValueError, KeyError, TypeError):
         return None
     return served["api"] if isinstance(served.get("api"), str) and _healthy(served["api"]) else None

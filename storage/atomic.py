@@ -21,7 +21,8 @@ def temp_name() -> str:
     return f"{TEMP_MARKER}{os.getpid()}-{uuid.uuid4().hex}"
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether a process of this machine with that pid runs (another user's counts as running)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -37,7 +38,7 @@ def is_stray(name: str) -> bool:
     if not name.startswith(TEMP_MARKER):
         return False
     pid, dash, _ = name[len(TEMP_MARKER):].partition("-")
-    return not (dash and pid.isdigit() and _alive(int(pid)))
+    return not (dash and pid.isdigit() and process_alive(int(pid)))
 
 
 def sweep_strays(folder: Path) -> list[Path]:

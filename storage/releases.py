@@ -133,7 +133,9 @@ def latest_version(store: ObjectStore, name: str) -> str | None:
     if not store.exists(key):
         return None
     version = parse_record(store.get_bytes(key), f"'{key}' in {store.url}", ("version",))["version"]
-    return check_name("version", version) if isinstance(version, str) else check_name("version", str(version))
+    if not isinstance(version, str) or not _NAME.fullmatch(version):
+        raise CorruptRecordError(f"'{key}' in {store.url} names no valid version ({version!r})")
+    return version
 
 
 def resolve_release(store: ObjectStore, spec: str) -> dict:

@@ -16,6 +16,7 @@ from opt2vla.robot.model import asset_dir
 from schemas.artifacts import ArtifactRef
 from schemas.dataset import ReleaseConfig
 from storage import ObjectStore, fetch_artifact, open_store
+from storage.artifacts import find_artifact
 from storage.atomic import scratch_folder
 from storage.releases import (
     RELEASE_STAGE,
@@ -23,7 +24,6 @@ from storage.releases import (
     list_releases,
     next_version,
     publish_release,
-    release_manifest,
 )
 from tasks.quiet import quiet_media_and_progress
 from tasks.stage import StageArtifact
@@ -63,8 +63,9 @@ def build_release(config: ReleaseConfig, preset: str, seed: int, shards: dict[st
     if published and version in (None, published[-1]["version"]):
         return published[-1] | {"change": "unchanged"}
     latest = [r for r in records if r["latest"]]
-    change = (upstream_change(release_manifest(store, latest[0])["upstream"], artifact.upstream) if latest
-              else "first version")
+    previous = find_artifact(store, RELEASE_STAGE, latest[0]["digest"]) if latest else None
+    change = ("first version" if not latest else "its predecessor's artifact is not in the store" if previous is None
+              else upstream_change(previous["upstream"], artifact.upstream))
     built = artifact.existing(store_url)
     if built is None:
         with scratch_folder() as tmp:

@@ -26,10 +26,11 @@ MIN_STROKE_M = 0.05
 MAX_STROKE_ANGLE_DEG = 30.0
 REVERSAL_HYSTERESIS_M = 0.01
 WIPING_FRICTION = 0.01
-"""The wiping hand is modelled as a cloth pad gliding on a smooth tabletop, as robosuite's Wipe task gives its
-wiping tool soft pads on a near-frictionless table (mu = 1e-5). At rubber-on-table friction (0.1-1) the 200 Hz
-set-point controllers stick and slip: the palm loses contact, strokes split into 1-2 cm pieces (measured with
-the teacher at mu = 0.1 and 0.3, README)."""
+"""A known shortcut, not a physical value: cloth or a sponge on laminate or wood slides at mu ~ 0.3-0.6 (robosuite's
+Wipe, often cited for low friction, sets its table to 0.03 and its pads to 0.001; MuJoCo takes the larger, 0.03).
+At mu = 0.3 the teacher, whose plans carry no drag, passed 1 of 8 nominal wipes in a one-off measurement (strokes
+stick and slip at the 200 Hz set-points); 0.01 keeps the stroke test passing. The README's *Known shortcuts* and
+the task-physics issue track it."""
 
 
 @register_skill

@@ -113,3 +113,15 @@ def test_a_killed_shard_leaves_nothing_and_its_rerun_records_the_same_episodes(p
         return json.loads((folder / "episodes.json").read_text()), table.column("observation.state").to_pylist()
 
     assert recorded(store, a["digest"]) == recorded(tmp_path / "clean", b["digest"])
+
+
+def test_a_rebuild_says_what_changed_in_words():
+    from tasks.release import release_headline, upstream_change
+
+    before = {"rollouts/wipe/0": "a", "rollouts/wipe/1": "b", "fct_training/wipe": "c"}
+    after = {"rollouts/wipe/0": "a", "rollouts/wipe/1": "B", "fct_training/wipe": "C", "rollouts/wipe/2": "d"}
+    assert upstream_change(before, after) == "fct_training: wipe; rollouts: wipe/1, wipe/2"
+    assert upstream_change({**before, "rollouts/box_pickup/0": "e"}, before) == "rollouts: box_pickup/0 (dropped)"
+    record = {"name": "g1-x", "version": "v2"}
+    assert release_headline(record | {"change": "unchanged"}) == "unchanged: g1-x@v2"
+    assert release_headline(record | {"change": "rollouts: wipe/1"}) == "new: g1-x@v2 (rollouts: wipe/1)"
