@@ -6,7 +6,9 @@ from __future__ import annotations
 from enum import StrEnum
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from schemas.skills import WIPE_TABLE_FRICTION_RANGE
 
 
 class Variant(StrEnum):
@@ -40,6 +42,20 @@ class Randomization(BaseModel):
     reset_root_vel_std_m_s: float = Field(0.05, ge=0)
     gravity_factor: tuple[float, float] = (0.9, 1.1)
     table_height_offset_m: tuple[float, float] = (-0.01, 0.01)
+    table_friction: tuple[float, float] = Field(WIPE_TABLE_FRICTION_RANGE, description=(
+        "the wiping hand's sliding friction on the tabletop (Coulomb mu), drawn per episode in training, evaluation "
+        "and recording (cloth or a sponge on laminate or wood: 0.3-0.6); a [low, high] pair, equal for a fixed mu"))
+
+    @model_validator(mode="after")
+    def _ordered_ranges(self) -> Randomization:
+        for name in ("action_delay_s", "motor_strength", "pd_gain_factor", "gravity_factor", "table_height_offset_m",
+                     "table_friction"):
+            low, high = getattr(self, name)
+            if low > high:
+                raise ValueError(f"randomization.{name} must be a [low, high] pair with low <= high, got {[low, high]}")
+        if self.table_friction[0] <= 0:
+            raise ValueError(f"randomization.table_friction must be positive, got {list(self.table_friction)}")
+        return self
 
 
 def variant_includes(variant: Variant, force: bool, to_torque: bool) -> bool:

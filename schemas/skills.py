@@ -50,11 +50,20 @@ class _SceneParams(BaseModel):
     appearance: Appearance = 0
 
 
+WIPE_TABLE_FRICTION_RANGE = (0.3, 0.6)
+"""Sliding friction of a wiping pad (cloth or sponge) on a laminate or wood tabletop: mu ~ 0.3-0.6 in engineering
+friction tables. Episodes draw it uniformly from this range (``schemas.control.Randomization.table_friction``); the
+trajectory optimization plans the drag at the range's middle."""
+NOMINAL_WIPE_TABLE_FRICTION = sum(WIPE_TABLE_FRICTION_RANGE) / 2
+
+
 class WipeParams(_SceneParams):
     """A table in front of the robot; the paper randomizes its height by +-1 cm around the nominal."""
 
     skill: Literal["wipe"] = "wipe"
     table_height_m: TableHeight = NOMINAL_WIPE_TABLE_HEIGHT_M
+    table_friction: float = Field(NOMINAL_WIPE_TABLE_FRICTION, ge=0.05, le=1.5, description=(
+        "sliding friction between the wiping hand and the tabletop (Coulomb mu)"))
 
 
 class ShelfPushParams(_SceneParams):

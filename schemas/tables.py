@@ -16,14 +16,17 @@ KNOT_SCHEMA = pa.schema([
     ("q", pa.list_(pa.float64())),
     ("v", pa.list_(pa.float64())),
     ("u", pa.list_(pa.float64())),
-    ("hand_force_n", pa.list_(pa.float64(), 2)),
+    ("hand_force_n", pa.list_(pa.float64(), 6)),
+    ("hand_normal_force_n", pa.list_(pa.float64(), 2)),
     ("hand_force_ref_n", pa.list_(pa.float64(), 2)),
     ("hand_in_contact", pa.list_(pa.bool_(), 2)),
     ("foot_wrench", pa.list_(pa.float64(), 12)),
     ("ee_pos", pa.list_(pa.float64(), 12)),
 ])
 """One row per knot of a valid trajectory. q, v are Pinocchio's layout (base xyz, quaternion xyzw, 29 joints);
-hand forces are (left, right) normal forces on the contact face; ee_pos is left palm, right palm, left foot, right
+hand_force_n is the force on each hand's contact face, world frame (left x, y, z, right x, y, z: the normal force and a
+sliding face's drag), hand_normal_force_n and hand_force_ref_n its and the prescribed component along the contact
+normal (left, right); ee_pos is left palm, right palm, left foot, right
 foot (x, y, z each); foot wrenches are world-aligned (force, torque) per foot."""
 
 STATS_SCHEMA = pa.schema([
@@ -46,4 +49,5 @@ STATS_SCHEMA = pa.schema([
     ("min_foot_normal_force_n", pa.float64()),
     ("grip_friction_margin_n", pa.float64()),
     ("max_hand_force_error_n", pa.float64()),
+    ("max_drag_error", pa.float64()),
 ])

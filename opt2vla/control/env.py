@@ -20,7 +20,7 @@ from tensordict import TensorDict
 from opt2vla.control.delay import ActionDelay
 from opt2vla.control.history import History
 from opt2vla.control.observations import HISTORY, LEAD_TIMES_S, group_terms
-from opt2vla.control.randomization import observation_noise, sample_episode
+from opt2vla.control.randomization import EpisodeRandomization, observation_noise, sample_episode
 from opt2vla.control.references import ReferenceLibrary, ReferenceSample
 from opt2vla.control.rewards import RewardInputs, rewards
 from opt2vla.control.teacher import PrivilegedTeacher
@@ -119,18 +119,16 @@ class ForceTrackingEnv(VecEnv):
                                          force_loop=self.variant != Variant.MO,
                                          torque_feedforward=self.variant == Variant.FCT)
         self.stats = RunningStats()
+        self._episode_params = list(self._params)
         self.reset_all()
 
     # episodes ---------------------------------------------------------------------------------------------------
     def _reset(self, ids: np.ndarray) -> None:
         n, dr = len(ids), self.cfg.randomization
         draw = sample_episode(dr, self.rng, n, N_JOINTS)
-        if dr.table_height_offset_m != (0.0, 0.0) and "table_height_m" in type(self._params[0]).model_fields:
-            self.sim.apply_params(ids, [self._params[i].model_copy(update={
-                "table_height_m": self._params[i].table_height_m + o})
-                for i, o in zip(ids, draw.table_height_offset_m, strict=True)])
-        self.sim.reset(ids, NO_RESET_NOISE)  # objects back at their placement; the robot state is set below
         self._trajectory[ids] = [self.rng.choice(self._trajectories_of[self._scene_of_env[i]]) for i in ids]
+        self._apply_episode_scenes(ids, draw)
+        self.sim.reset(ids, NO_RESET_NOISE)  # objects back at their placement; the robot state is set below
         self._t[ids] = 0.0
         ref = self.library.sample(self._trajectory[ids], self._t[ids])
         noise = self.rng.normal(0, dr.reset_joint_pos_std_rad, (n, N_JOINTS)) * RESET_NOISE_MASKS[dr.reset_noise_joints]
@@ -152,6 +150,30 @@ class ForceTrackingEnv(VecEnv):
         self._prev_joint_vel[ids] = qvel[:, 6:]
         self.teacher.reset(ids)
         self.episode_length_buf[torch.as_tensor(ids)] = 0
+
+    def _apply_episode_scenes(self, ids: np.ndarray, draw: EpisodeRandomization) -> None:
+        """The scene of each episode: the library scene with the drawn table height offset and, where the skill
+        has one, the drawn table friction (:meth:`episode_scene`). The teacher is told how far the friction is from
+        the one the reference's drag was planned at."""
+        fields = type(self._params[0]).model_fields
+        updates = [{} for _ in ids]
+        if "table_height_m" in fields and draw.table_height_offset_m.any():
+            for u, i, o in zip(updates, ids, draw.table_height_offset_m, strict=True):
+                u["table_height_m"] = self._params[i].table_height_m + o
+        if "table_friction" in fields:
+            planned = np.array([self.library.scenes[t].get("table_friction", self._params[i].table_friction)
+                                for i, t in zip(ids, self._trajectory[ids], strict=True)])
+            for u, mu in zip(updates, draw.table_friction, strict=True):
+                u["table_friction"] = float(mu)
+            self.teacher.friction_excess[ids] = draw.table_friction - planned
+        for i, u in zip(ids, updates, strict=True):
+            self._episode_params[i] = self._params[i].model_copy(update=u)
+        if any(updates):
+            self.sim.apply_params(ids, [self._episode_params[i] for i in ids])
+
+    def episode_scene(self, env: int) -> dict:
+        """The scene parameters of ``env``'s current episode, as applied (with the episode's draws)."""
+        return self._episode_params[env].model_dump()
 
     def reset_all(self) -> TensorDict:
         """Start a new episode in every environment (after the imitation warm start)."""

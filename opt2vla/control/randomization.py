@@ -20,6 +20,7 @@ class EpisodeRandomization:
     gravity_factor: np.ndarray  # (N,)
     action_delay_steps: np.ndarray  # (N,) whole control periods
     table_height_offset_m: np.ndarray  # (N,)
+    table_friction: np.ndarray  # (N,) the wiping hand's sliding friction on the tabletop
     ee_command_offset_m: np.ndarray  # (N, 12) on the end-effector targets, base frame
     force_command_offset_n: np.ndarray  # (N, 2) on the palm force references
 
@@ -36,6 +37,7 @@ def sample_episode(config: Randomization, rng: np.random.Generator, n: int, n_jo
         gravity_factor=uniform(config.gravity_factor, n),
         action_delay_steps=np.rint(delay_s / CONTROL_DT_S).astype(int),
         table_height_offset_m=uniform(config.table_height_offset_m, n),
+        table_friction=uniform(config.table_friction, n),
         ee_command_offset_m=rng.normal(0.0, config.ref_ee_pos_std_m, (n, 12)),
         force_command_offset_n=rng.normal(0.0, config.ref_contact_force_std_n, (n, 2)),
     )

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from opt2vla.friction import coulomb_drag
 from opt2vla.robot import g1_constants as g1
 from opt2vla.sim.batched import CONTROL_DT_S, N_ROBOT_QPOS
 from opt2vla.skills import get_skill
@@ -87,6 +88,10 @@ class PrivilegedTeacher:
         self._force_direction = np.zeros((num_envs, 2, len(ARM_JOINTS["left"])))
         self._integral_map = np.zeros((num_envs, 2, len(ARM_JOINTS["left"]), 3))
         self._carry = np.zeros((num_envs, len(g1.JOINT_NAMES)))  # executed arm deviations, see :meth:`follow`
+        self._reference_velocity = np.zeros((num_envs, 2, 3))  # the reference palms', over the last period
+        self.friction_excess = np.zeros(num_envs)
+        """Per simulation: the sliding friction of the surface minus the one the reference's drag was planned at
+        (the env sets it per episode; 0 where no face slides with friction)."""
 
     def reset(self, ids: np.ndarray) -> None:
         self._force_integral[ids] = 0.0
@@ -104,6 +109,8 @@ class PrivilegedTeacher:
         regulated, before_engagement = contact_phases(self.skill, ref.hand_in_contact, object_qpos)
         regulated &= self.force_loop
         self._touched = ref.hand_in_contact & (self._touched | (palm_force > g.touch_force_n))
+        self._reference_velocity = np.where(self._has_previous_reference[:, None, None],
+                                            ref.ee_pos[:, :2] - self._previous_reference_palm, 0.0) / dt
         leading = before_engagement & self._touched & ~self._reference_pushing(ref.ee_pos[:, :2])
         for e in range(self.num_envs):
             ref_rot = self._site_frames(np.concatenate([ref.base_pos[e], ref.base_quat[e], ref.joint_pos[e]]))[1]
@@ -134,9 +141,10 @@ class PrivilegedTeacher:
                     self._force_integral[e, h] = np.clip(self._force_integral[e, h] + force_error * dt, -limit, limit)
                     push = g.force * force_error + g.force_integral_per_s * self._force_integral[e, h]
                     # the hand pushes into the surface (along -normal): torques J^T F, set-point shift J^T F / kp
-                    direction = jac[:3].T @ -normal / self.kp[ARM_JOINTS[g1.HANDS[h]]]
+                    compliance = jac[:3].T / self.kp[ARM_JOINTS[g1.HANDS[h]]][:, None]
+                    direction = compliance @ -normal
                     self._force_direction[e, h] = g.force_integral_per_s * direction
-                    dq = dq + push * direction
+                    dq = dq + push * direction + compliance @ self._drag_correction(e, h, ref, normal)
                 else:
                     self._force_integral[e, h] = 0.0
                 target[e, ARM_JOINTS[g1.HANDS[h]]] += dq
@@ -188,6 +196,15 @@ class PrivilegedTeacher:
                     self._position_integral[e, h] = np.clip(before + shift, -position_limit, position_limit)
                     absorbed = self._integral_map[e, h] @ (self._position_integral[e, h] - before)
                 self._carry[e, joints] = fade * (self._carry[e, joints] + delta - absorbed)
+
+    def _drag_correction(self, e: int, h: int, ref, normal: np.ndarray) -> np.ndarray:
+        """The force (world, N) the hand adds along its slide for the friction the plan did not carry: the
+        reference's torques hold the planned drag; the surface's true friction differs by ``friction_excess``, so
+        the hand pushes ``friction_excess * f_n`` along the reference palm's slip (``opt2vla/friction.py``)."""
+        excess = self.friction_excess[e]
+        if not excess:
+            return np.zeros(3)
+        return -coulomb_drag(excess, ref.contact_force_n[e, h], self._reference_velocity[e, h], normal)
 
     def _reference_pushing(self, reference_palm: np.ndarray) -> np.ndarray:
         """(N, 2): where the reference palm (N, 2, 3) moved faster than ``push_still_m_s`` along its contact

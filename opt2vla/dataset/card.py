@@ -53,6 +53,15 @@ def _table(header: list[str], rows: list[list]) -> str:
     return "\n".join(lines + ["| " + " | ".join(str(c) for c in row) + " |" for row in rows])
 
 
+def _friction_line(episodes: list[dict]) -> str:
+    """The wiping episodes' table friction, which each episode's metadata records (``table_friction``)."""
+    mus = [e["table_friction"] for e in episodes if e.get("table_friction") is not None]
+    if not mus:
+        return ""
+    return (f"\nWiping friction (hand pad on the tabletop, Coulomb mu, drawn per episode and recorded as "
+            f"`table_friction` in `meta/episodes.jsonl`): {min(mus):.2f}-{max(mus):.2f} over {len(mus)} episodes.\n")
+
+
 def dataset_card(name: str, repo_id: str, episodes: list[dict], features: dict, provenance: dict,
                  validation: dict, licence: str, quality: dict) -> str:
     """Markdown: contents, schema, counts per skill x band x mass, yield (success-gated recording), falls and force
@@ -96,7 +105,7 @@ gentle 0-7 N, firm 7-14 N, strong 14-20 N. Prompts: {"; ".join(f'"{p}"' for p in
 ## Counts
 
 {_table(["skill", "band", "box mass", "episodes"], count_rows)}
-
+{_friction_line(episodes)}
 Recording is success-gated: each planned episode is attempted (a new seed and another trajectory of its band each
 time) until the skill's success test passes, at most a fixed number of times; only successful episodes are released.
 Yield = released / attempts; falls over all attempts; force MAE over the released episodes.

@@ -238,6 +238,10 @@ def build_robot_spec() -> mujoco.MjSpec:
     _set_pd_actuators(spec)
     for side in g1.HANDS:
         _add_hand_collider_and_palm_site(spec, side)
+    # Both hand colliders carry the hand bit so that they touch the scene; without this MuJoCo also makes them touch
+    # each other, which no plan expects: at +3 cm box offset the shelf push's right hand passes within the left's
+    # collider, and the idle left palm read 2-5 N of force labels.
+    spec.add_exclude(bodyname1=g1.HAND_BODIES["left"], bodyname2=g1.HAND_BODIES["right"])
     _add_chest_camera(spec)
     _add_sensors(spec)
     for key in list(spec.keys):

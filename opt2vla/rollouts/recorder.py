@@ -72,7 +72,8 @@ class RecordedEpisode:
         return {"episode": self.spec.index, "attempt": self.spec.attempt, "skill": self.skill, "prompt": self.prompt,
                 "band": self.band, "target_force_n": self.target_force_n, "trajectory": self.spec.trajectory,
                 "scene": self.scene, "appearance": self.spec.appearance, "box_mass_kg": self.scene.get("box_mass_kg"),
-                "table_height_m": self.scene.get("table_height_m"), "seed": self.seed, "frames": len(self.camera),
+                "table_height_m": self.scene.get("table_height_m"), "table_friction": self.scene.get("table_friction"),
+                "seed": self.seed, "frames": len(self.camera),
                 "fell": self.fell, "success": self.success, "force_mae_n": self.force_mae_n,
                 "measured_force_n": self.measured_force_n, **self.metadata}
 
@@ -146,6 +147,7 @@ def record_batch(skill: str, library: ReferenceLibrary, act: Actor, specs: list[
 
     try:
         capture(0, env.sim.sense(), env.current_references(), np.ones(len(specs), dtype=bool))
+        episode_scenes = [env.episode_scene(e) for e in range(len(specs))]
         outcomes = run_first_episodes(env, act, after_step=capture)
     finally:
         camera.close()
@@ -153,7 +155,7 @@ def record_batch(skill: str, library: ReferenceLibrary, act: Actor, specs: list[
         encoded = [encoder.close() for encoder in encoders]
     episodes = []
     for e, (spec, outcome) in enumerate(zip(specs, outcomes, strict=True)):
-        scene = json.loads(json.dumps(library.scenes[spec.trajectory] | {"appearance": spec.appearance}))
+        scene = json.loads(json.dumps(episode_scenes[e]))  # as simulated: the episode's draws (table friction)
         control = control_log(logs[e], model, robot_bodies)
         episodes.append(RecordedEpisode(
             spec=spec, skill=skill, target_force_n=float(targets[e]), scene=scene, seed=seed,

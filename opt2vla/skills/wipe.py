@@ -17,7 +17,7 @@ from opt2vla.skills.scene import (
     Skill,
     register_skill,
 )
-from schemas.skills import NOMINAL_WIPE_TABLE_HEIGHT_M, WIPE_APPEARANCES, WipeParams
+from schemas.skills import NOMINAL_WIPE_TABLE_FRICTION, NOMINAL_WIPE_TABLE_HEIGHT_M, WIPE_APPEARANCES, WipeParams
 from schemas.to_generation import WipeGrid
 
 TABLE_X_M = 0.55
@@ -25,12 +25,14 @@ TABLE_TOP_HALF_M = (0.30, 0.45, 0.02)
 MIN_STROKE_M = 0.05
 MAX_STROKE_ANGLE_DEG = 30.0
 REVERSAL_HYSTERESIS_M = 0.01
-WIPING_FRICTION = 0.01
-"""A known shortcut, not a physical value: cloth or a sponge on laminate or wood slides at mu ~ 0.3-0.6 (robosuite's
-Wipe, often cited for low friction, sets its table to 0.03 and its pads to 0.001; MuJoCo takes the larger, 0.03).
-At mu = 0.3 the teacher, whose plans carry no drag, passed 1 of 8 nominal wipes in a one-off measurement (strokes
-stick and slip at the 200 Hz set-points); 0.01 keeps the stroke test passing. The README's *Known shortcuts* and
-the task-physics issue track it."""
+TORSIONAL_FRICTION_M = 0.005
+ROLLING_FRICTION = 0.0001
+PAD_CONTACT_SOLREF = (0.2, 1.0)
+"""The wiping contact is a compliant pad (a sponge or folded cloth under the palm), not the rigid palm-on-wood of
+MuJoCo's default (0.02 s, 1): time constant 0.2 s, critically damped; the palm sinks ~0.14 mm per newton (2.7 mm at
+20 N, ~7 N/mm). Measured with the teacher on drag-planned 15 s wipes at 5-20 N (``results/README.md``): with the
+rigid default the palm hopped along the table at mu 0.3-0.6 (force 0-39 N at a 10 N reference, 0 of 8 strokes
+passed); at 0.1 s, 7 of 8; at 0.2 s, 8 of 8 at both ends of the friction range."""
 
 
 @register_skill
@@ -45,12 +47,14 @@ class Wipe(Skill):
     def add_objects(self, spec: mujoco.MjSpec) -> None:
         add_table(spec, TABLE_X_M, NOMINAL_WIPE_TABLE_HEIGHT_M, TABLE_TOP_HALF_M)
         top = spec.geom("table_top")
-        top.priority = 1  # its friction, not the hand pad's, governs the wiping contact
-        top.friction = [WIPING_FRICTION, 0.005, 0.0001]
+        top.priority = 1  # its friction, not the hand pad's (MuJoCo takes the larger), governs the wiping contact
+        top.friction = [NOMINAL_WIPE_TABLE_FRICTION, TORSIONAL_FRICTION_M, ROLLING_FRICTION]
+        top.solref = PAD_CONTACT_SOLREF
 
     def apply(self, params: WipeParams, field: FieldAccess) -> None:
         self.set_material(field, TABLE_GEOMS, WIPE_APPEARANCES[params.appearance])
         set_table_height(self, field, TABLE_X_M, params.table_height_m, TABLE_TOP_HALF_M[2])
+        field("geom_friction")[self.nominal_model.geom("table_top").id][0] = params.table_friction
 
     def success(self, scene: dict, ee_pos: np.ndarray, palm_force_n: np.ndarray,
                 object_pose: np.ndarray | None) -> bool:

@@ -17,7 +17,7 @@ from pydantic import BaseModel
 
 from opt2vla.skills import get_skill
 from opt2vla.trajopt import plans
-from opt2vla.trajopt.robot import TrajOptRobot, trajopt_robot
+from opt2vla.trajopt.robot import trajopt_robot
 from opt2vla.trajopt.solve import Trajectory, solve_plan
 from schemas.tables import KNOT_SCHEMA, STATS_SCHEMA
 from schemas.to_generation import ToGenerationConfig
@@ -30,6 +30,7 @@ class Case:
     scene: BaseModel
     force_n: float
     stroke_angle_deg: float = 0.0
+    duration_s: float | None = None  # the reference's length; None: the plan's default (the paper's)
 
     @property
     def scene_json(self) -> str:
@@ -37,24 +38,27 @@ class Case:
 
     @property
     def trajectory_id(self) -> str:
-        key = json.dumps([self.skill, self.scene.model_dump(), self.force_n, self.stroke_angle_deg], sort_keys=True)
+        key = json.dumps([self.skill, self.scene.model_dump(), self.force_n, self.stroke_angle_deg, self.duration_s],
+                         sort_keys=True)
         return f"{self.skill}-{hashlib.sha256(key.encode()).hexdigest()[:12]}"
 
     def phases(self) -> list:
-        return PLANS[self.skill](trajopt_robot(), self)
+        length = {} if self.duration_s is None else {"duration_s": self.duration_s}
+        return PLANS[self.skill](trajopt_robot(), self, **length)
 
 
-PLANS: dict[str, Callable[[TrajOptRobot, Case], list]] = {
-    "wipe": lambda robot, case: plans.wipe_plan(robot, case.scene, case.force_n, case.stroke_angle_deg),
-    "shelf_push": lambda robot, case: plans.shelf_plan(robot, case.scene, case.force_n),
-    "box_pickup": lambda robot, case: plans.pickup_plan(robot, case.scene, case.force_n),
+PLANS: dict[str, Callable[..., list]] = {
+    "wipe": lambda robot, case, **length: plans.wipe_plan(robot, case.scene, case.force_n, case.stroke_angle_deg,
+                                                          **length),
+    "shelf_push": lambda robot, case, **length: plans.shelf_plan(robot, case.scene, case.force_n, **length),
+    "box_pickup": lambda robot, case, **length: plans.pickup_plan(robot, case.scene, case.force_n, **length),
 }
 """Each skill's TO plan (``plans.py``): the one place the trajectory optimization knows a skill by name."""
 
 
 def case_groups(config: ToGenerationConfig) -> list[list[Case]]:
     """The grid as groups of cases sharing a scene, each sorted by force (``Skill.grid_groups``)."""
-    return [[Case(config.skill, group.scene, f, group.stroke_angle_deg) for f in group.forces_n]
+    return [[Case(config.skill, group.scene, f, group.stroke_angle_deg, config.grid.duration_s) for f in group.forces_n]
             for group in get_skill(config.skill).grid_groups(config.grid)]
 
 
@@ -77,7 +81,8 @@ def knot_rows(case: Case, traj: Trajectory) -> Iterator[dict]:
             "trajectory_id": case.trajectory_id, "skill": case.skill, "target_force_n": case.force_n,
             "scene_json": case.scene_json, "stroke_angle_deg": case.stroke_angle_deg, "knot": k,
             "t_s": float(traj.t_s[k]), "phase": traj.phase[k], "q": traj.q[k].tolist(), "v": traj.v[k].tolist(),
-            "u": traj.u[k].tolist(), "hand_force_n": traj.hand_force_n[k].tolist(),
+            "u": traj.u[k].tolist(), "hand_force_n": traj.hand_force_n[k].ravel().tolist(),
+            "hand_normal_force_n": traj.hand_normal_force_n[k].tolist(),
             "hand_force_ref_n": traj.hand_force_ref_n[k].tolist(), "hand_in_contact": traj.hand_in_contact[k].tolist(),
             "foot_wrench": traj.foot_wrench[k].ravel().tolist(), "ee_pos": traj.ee_pos[k].ravel().tolist(),
         }
@@ -91,7 +96,8 @@ def stats_row(case: Case, traj: Trajectory) -> dict:
         "reason": v["reason"], "converged": traj.converged, "iterations": traj.iterations, "solve_s": traj.solve_s,
         "cost": traj.cost, "n_knots": len(traj.t_s),
         **{k: v[k] for k in ("dynamics_residual", "torque_margin", "joint_limit_margin_rad", "foot_friction_margin_n",
-                             "min_foot_normal_force_n", "grip_friction_margin_n", "max_hand_force_error_n")},
+                             "min_foot_normal_force_n", "grip_friction_margin_n", "max_hand_force_error_n",
+                             "max_drag_error")},
     }
 
 

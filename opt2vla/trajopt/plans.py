@@ -15,6 +15,7 @@ from opt2vla.skills import box_pickup, shelf_push
 from opt2vla.trajopt.problem import HandContact, Phase, PositionPath, RotationPath
 from opt2vla.trajopt.robot import TrajOptRobot
 from schemas.skills import BoxPickupParams, ShelfPushParams, WipeParams
+from schemas.to_generation import PICKUP_DURATION_S, SHELF_DURATION_S, WIPE_DURATION_S
 
 GRAVITY_M_S2 = 9.81
 
@@ -32,18 +33,17 @@ PALM_FACING = {"left": face_rotation(FORWARD, (0.0, -1.0, 0.0)), "right": face_r
 BACK_FACING_RIGHT = face_rotation(FORWARD, (0.0, -1.0, 0.0))
 
 WIPE_STROKE_HALF_M = 0.06
-WIPE_STROKE_PERIOD_S = 2.0
-"""A 12 cm stroke at 2 s per back-and-forth. At 1.2 s (10 cm asked, 0.26 m/s peak) the TO's palm covered ~7 cm, so
-the 5 cm success test failed a student covering less than 70 % of it (the bench wipe oracle passed the closed
-loop's task gate in 12 of 30 episodes); at this speed the TO strokes ~10 cm and a DAgger student ~9.8 cm
-(``results/README.md``, "Wipe: a stroke that reaches its amplitude")."""
-WIPE_STROKES = 2
+WIPE_SEGMENT_S = 1.0
+"""One way of a stroke, 12 cm end to end in 1 s (min-jerk, 0.225 m/s peak), at rest at each reversal. At 10 cm in
+0.6 s the palm of an earlier plan covered ~7 cm and students failed the 5 cm success test (``results/README.md``,
+"Wipe: a stroke that reaches its amplitude")."""
+WIPE_BEFORE_STROKES_S = 2.2  # approach, descend, touch, press
+PICKUP_BEFORE_HOLD_S = 3.6  # approach, close, touch, squeeze, lift
+SHELF_BEFORE_HOLD_S = 4.2  # raise, cross, lower, contact, touch, push
+"""The phases before each skill's last one (s); the last runs to the episode's duration (``schemas.to_generation``:
+the paper's 15 s wipe of back-and-forth strokes, 20 s pickup lifted and held, 15 s shelf push pressed and held)."""
 WIPE_CENTER_XY_M = np.array([0.40, -0.16])
 PICKUP_LIFT_M = 0.10
-SHELF_HOLD_S = 5.0
-"""How long the box is pressed against the wall. The closed loop's band gate pools the issued force over the command
-window, which also holds the push at the box's friction force (1.9 s at ~4 N): with a 2 s hold a 17.5 N reference
-pooled to ~12 N, below the strong prompt's band on every scene; with 5 s, to 13.8 N (``prompt_band_ceiling.py``)."""
 SHELF_BOX_FRICTION = shelf_push.BOX_FRICTION
 SHELF_HAND_CLEARANCE_M = 0.09  # hand half-width (5.3 cm) plus margin above the box top
 SHELF_APPROACH_CLEARANCE_M = 0.08  # beside the box face before contact: the hand half-thickness (3.3 cm) plus a
@@ -57,7 +57,7 @@ approach leaves the face up to ~1 cm off the surface, which the contact's Baumga
 
 def touching(contact: HandContact) -> HandContact:
     """``contact``'s surface and face at zero force (the phase before its force ramps up)."""
-    return HandContact(np.zeros(3), contact.axis, contact.face)
+    return HandContact(np.zeros(3), contact.axis, contact.face, sliding_friction=contact.sliding_friction)
 
 
 def min_jerk(start: np.ndarray, end: np.ndarray, duration_s: float) -> PositionPath:
@@ -97,18 +97,37 @@ def _default_hands(robot: TrajOptRobot, faces: dict[str, str] | None = None) -> 
     return {s: placements[f"{s}_{faces.get(s, 'palm')}"] for s in ("left", "right")}
 
 
-def wipe_plan(robot: TrajOptRobot, params: WipeParams, force_n: float, stroke_angle_deg: float = 0.0) -> list[Phase]:
+def back_and_forth(center: np.ndarray, direction: np.ndarray, half_m: float, segment_s: float,
+                   double_strokes: int) -> tuple[PositionPath, float]:
+    """A path from ``center`` out to ``+half_m`` along ``direction``, ``double_strokes`` times to ``-half_m`` and back,
+    and back to ``center``, each leg a min-jerk segment (at rest at every reversal); and its duration."""
+    center, direction = np.asarray(center, dtype=float), np.asarray(direction, dtype=float)
+    stops = [0.0, *([half_m, -half_m] * double_strokes), half_m, 0.0]
+    legs = [(a, b, segment_s / 2 if 0.0 in (a, b) else segment_s) for a, b in zip(stops, stops[1:], strict=False)]
+    starts = np.cumsum([0.0, *(d for _, _, d in legs)])
+
+    def path(t: float) -> np.ndarray:
+        i = int(np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(legs) - 1))
+        a, b, duration = legs[i]
+        return center + min_jerk(a * direction, b * direction, duration)(t - starts[i])
+
+    return path, float(starts[-1])
+
+
+def wipe_plan(robot: TrajOptRobot, params: WipeParams, force_n: float, stroke_angle_deg: float = 0.0,
+              duration_s: float = WIPE_DURATION_S) -> list[Phase]:
     """Approach above the table, press the right palm down at ``force_n``, stroke back and forth along the
-    (rotated) forward axis while pressing."""
+    (rotated) forward axis while pressing, against the table's drag (``params.table_friction``): as many double
+    strokes as fill ``duration_s`` (at least one)."""
     home = _default_hands(robot)
     top = params.table_height_m
     center = np.array([*WIPE_CENTER_XY_M, top])
     direction = np.array([np.cos(np.radians(stroke_angle_deg)), np.sin(np.radians(stroke_angle_deg)), 0.0])
-    press = HandContact(np.array([0.0, 0.0, force_n]), axis=np.array([0.0, 0.0, 1.0]), ramp_s=0.4)
+    press = HandContact(np.array([0.0, 0.0, force_n]), axis=np.array([0.0, 0.0, 1.0]), ramp_s=0.4,
+                        sliding_friction=params.table_friction)
 
-    def stroke(t: float) -> np.ndarray:
-        return center + WIPE_STROKE_HALF_M * np.sin(2 * np.pi * t / WIPE_STROKE_PERIOD_S) * direction
-
+    double_strokes = max(1, round((duration_s - WIPE_BEFORE_STROKES_S - WIPE_SEGMENT_S) / (2 * WIPE_SEGMENT_S)))
+    stroke, stroke_s = back_and_forth(center, direction, WIPE_STROKE_HALF_M, WIPE_SEGMENT_S, double_strokes)
     left = hold(home["left"].translation)
     rot = {"right": fixed(PALM_DOWN)}
     return [
@@ -117,13 +136,15 @@ def wipe_plan(robot: TrajOptRobot, params: WipeParams, force_n: float, stroke_an
         Phase("descend", 0.4, {"left": left, "right": min_jerk(center + [0, 0, 0.05], center, 0.4)}, rot),
         Phase("touch", TOUCH_S, {"left": left, "right": hold(center)}, rot, {"right": touching(press)}),
         Phase("press", 0.4, {"left": left, "right": hold(center)}, rot, {"right": press}),
-        Phase("stroke", WIPE_STROKES * WIPE_STROKE_PERIOD_S, {"left": left, "right": stroke}, rot,
-              {"right": HandContact(press.force_n, axis=press.axis)}),
+        Phase("stroke", stroke_s, {"left": left, "right": stroke}, rot,
+              {"right": HandContact(press.force_n, axis=press.axis, sliding_friction=params.table_friction)}),
     ]
 
 
-def pickup_plan(robot: TrajOptRobot, params: BoxPickupParams, force_n: float) -> list[Phase]:
-    """Both palms to the box sides, squeeze at ``force_n`` per hand, lift 10 cm carrying the box, hold."""
+def pickup_plan(robot: TrajOptRobot, params: BoxPickupParams, force_n: float,
+                duration_s: float = PICKUP_DURATION_S) -> list[Phase]:
+    """Both palms to the box sides, squeeze at ``force_n`` per hand, lift 10 cm carrying the box, hold to
+    ``duration_s``."""
     home = _default_hands(robot)
     half = box_pickup.BOX_HALF_M
     box = np.array([*(box_pickup.BOX_NOMINAL_XY_M + [params.box_offset_x_m, params.box_offset_y_m]),
@@ -148,13 +169,18 @@ def pickup_plan(robot: TrajOptRobot, params: BoxPickupParams, force_n: float) ->
         Phase("touch", TOUCH_S, each(lambda s: hold(grasp[s])), facing, {s: touching(c) for s, c in squeeze.items()}),
         Phase("squeeze", 0.6, each(lambda s: hold(grasp[s])), facing, squeeze),
         Phase("lift", 1.0, each(lambda s: min_jerk(grasp[s], lifted[s], 1.0)), facing, steady, carried_mass_kg=mass),
-        Phase("hold", 2.0, each(lambda s: hold(lifted[s])), facing, steady, carried_mass_kg=mass),
+        Phase("hold", duration_s - PICKUP_BEFORE_HOLD_S, each(lambda s: hold(lifted[s])), facing, steady,
+              carried_mass_kg=mass),
     ]
 
 
-def shelf_plan(robot: TrajOptRobot, params: ShelfPushParams, force_n: float) -> list[Phase]:
+def shelf_plan(robot: TrajOptRobot, params: ShelfPushParams, force_n: float,
+               duration_s: float = SHELF_DURATION_S) -> list[Phase]:
     """The back of the right hand against the box's left face, push the box to the right wall (against the box's
-    friction on the board), then press it against the wall at ``force_n``."""
+    friction on the board), then press it against the wall at ``force_n`` to ``duration_s``. The closed loop's
+    band gate pools the issued force over the command window, which also holds the push at the box's friction
+    force (1.9 s at ~4 N): with a 2 s hold a 17.5 N reference pooled to ~12 N, below the strong prompt's band;
+    with 5 s, to 13.8 N (``results/explorations/prompt_band_ceiling.py``); the paper's 15 s episode holds 10.8 s."""
     faces = {"right": "back"}
     home = _default_hands(robot, faces)
     half = shelf_push.BOX_HALF_M
@@ -184,7 +210,7 @@ def shelf_plan(robot: TrajOptRobot, params: ShelfPushParams, force_n: float) -> 
               {"right": touching(HandContact(push_force, axis, face="back"))}, faces),
         Phase("push", push_s, {"left": left, "right": min_jerk(touch, at_wall, push_s)}, rot,
               {"right": HandContact(push_force, axis, face="back", ramp_s=0.2)}, faces),
-        Phase("hold", SHELF_HOLD_S, {"left": left, "right": hold(at_wall)}, rot,
+        Phase("hold", duration_s - SHELF_BEFORE_HOLD_S, {"left": left, "right": hold(at_wall)}, rot,
               {"right": HandContact(np.array([0.0, force_n, 0.0]), axis, face="back", ramp_s=0.5,
                                     ramp_from_n=push_force)}, faces),
     ]

@@ -4,9 +4,11 @@ Each knot is an Euler-integrated ``DifferentialActionModelContactFwdDynamics``: 
 6D foot contacts and the phase's hand contacts, costs for palm targets, the prescribed hand forces, friction and
 wrench cones, joint limits and posture/torque regularization; torque limits are box constraints of the solver.
 
-A hand contact constrains the hand face only along the surface normal (a world axis) and leaves it free to slide in
-the tangent plane: wiping strokes, holding against a wall, squeezing a box. A moving contact (pushing a box along
-the normal) follows its reference through Baumgarte stabilization. A grasped box is carried as mass added at the
+A hand contact constrains the hand face along the surface normal (a world axis) and leaves it free in the tangent
+plane (holding against a wall, squeezing a box), or, where the face slides on a surface with friction (wiping), holds
+it on its path in all three axes so that the tangential force is the plan's: Coulomb drag ``mu f_n`` against the
+path's velocity (:meth:`HandContact.force_at`). A moving contact (pushing a box along the normal, a stroke) follows
+its path through Baumgarte stabilization. A grasped box is carried as mass added at the
 palms (``Phase.carried_mass_kg``), so the hands bear its weight while the normal contacts squeeze it.
 """
 
@@ -19,6 +21,7 @@ import crocoddyl
 import numpy as np
 import pinocchio as pin
 
+from opt2vla.friction import coulomb_drag
 from opt2vla.trajopt.robot import TrajOptRobot
 from schemas.trajopt import TrajOptConfig
 
@@ -27,26 +30,44 @@ PositionPath = Callable[[float], np.ndarray]
 RotationPath = Callable[[float], np.ndarray]
 """Maps time within the phase (s) to a world orientation (3x3)."""
 FOOT_HALF_SIZE_M = (0.06, 0.025)  # conservative support rectangle around the ankle (spheres at -5/+12 cm, +-2.5 cm)
+DIFFERENCE_STEP_S = 1e-3
 
 
 @dataclass(frozen=True)
 class HandContact:
-    """A hand in contact: the force the surface exerts on the hand face (world frame, N), the surface normal (the
-    direction of the normal force on the hand), and a linear force ramp from ``ramp_from_n`` over ``ramp_s`` at the
-    start of the phase. The contact holds the face at its path's position along the normal (Baumgarte
-    stabilization), so a moving path (pushing) drags the contact along."""
+    """A hand in contact: the normal force the surface exerts on the hand face (world frame, N), the surface normal
+    (the direction of the normal force on the hand), and a linear force ramp from ``ramp_from_n`` over ``ramp_s`` at
+    the start of the phase. The contact holds the face at its path's position along the normal (Baumgarte
+    stabilization), so a moving path (pushing) drags the contact along. With ``sliding_friction`` (Coulomb's mu of
+    the face on the surface) the contact holds the face on its path in three axes and the surface adds the drag of
+    the slide, ``mu f_n`` against the path's velocity."""
 
     force_n: np.ndarray
     axis: np.ndarray
     face: str = "palm"  # the hand face in contact: "palm" or "back"
     ramp_s: float = 0.0
     ramp_from_n: np.ndarray | None = None
+    sliding_friction: float = 0.0
 
-    def force_at(self, t: float) -> np.ndarray:
+    def normal_force_at(self, t: float) -> np.ndarray:
         if self.ramp_s <= 0.0 or t >= self.ramp_s:
             return np.asarray(self.force_n, dtype=float)
         start = np.zeros(3) if self.ramp_from_n is None else np.asarray(self.ramp_from_n, dtype=float)
         return start + (np.asarray(self.force_n) - start) * (t / self.ramp_s)
+
+    def force_at(self, t: float, path: PositionPath) -> np.ndarray:
+        """The whole force on the face at ``t`` (world, N): the normal force plus the drag of sliding along
+        ``path`` (the face's path in this phase)."""
+        normal = self.normal_force_at(t)
+        if not self.sliding_friction:
+            return normal
+        velocity = (path(t + DIFFERENCE_STEP_S) - path(t - DIFFERENCE_STEP_S)) / (2 * DIFFERENCE_STEP_S)
+        return normal + coulomb_drag(self.sliding_friction, float(self.axis @ normal), velocity, self.axis)
+
+    @property
+    def dimension(self) -> int:
+        """The contact's force dimension: 3 where the face slides with friction, else 1 (the normal)."""
+        return 3 if self.sliding_friction else 1
 
 
 @dataclass(frozen=True)
@@ -78,7 +99,7 @@ def _rotation_to_axis(axis: np.ndarray) -> np.ndarray:
     return 2.0 * np.outer(n, n) - np.eye(3)
 
 
-def _baumgarte_reference(path: PositionPath, t: float, gains: np.ndarray, h: float = 1e-3) -> np.ndarray:
+def _baumgarte_reference(path: PositionPath, t: float, gains: np.ndarray, h: float = DIFFERENCE_STEP_S) -> np.ndarray:
     """The contact reference that makes a face follow a moving ``path`` exactly. Crocoddyl's contact holds the
     face's acceleration at ``-Kp (x - ref) - Kd v``, which lags a moving reference by ``Kd v / Kp`` (4.6 cm on the
     shelf push); with ``ref = r + (Kd r' + r'') / Kp`` the path ``x = r`` itself satisfies it (``r'``, ``r''`` by
@@ -111,8 +132,11 @@ class ProblemBuilder:
             frame = r.hand_frame(side, contact.face)
             gains = np.array(self.config.contact_gains)
             target = _baumgarte_reference(phase.hand_paths[side], t, gains)
-            model = crocoddyl.ContactModel1D(r.state, frame, float(contact.axis @ target), pin.LOCAL_WORLD_ALIGNED,
-                                             _rotation_to_axis(contact.axis), nu, gains)
+            if contact.dimension == 3:
+                model = crocoddyl.ContactModel3D(r.state, frame, target, pin.LOCAL_WORLD_ALIGNED, nu, gains)
+            else:
+                model = crocoddyl.ContactModel1D(r.state, frame, float(contact.axis @ target),
+                                                 pin.LOCAL_WORLD_ALIGNED, _rotation_to_axis(contact.axis), nu, gains)
             contacts.addContact(f"{side}_palm", model)
         return contacts
 
@@ -151,7 +175,7 @@ class ProblemBuilder:
         if terminal:
             return costs
         for side, contact in phase.contacts.items():
-            self._add_contact_force_costs(r, costs, side, contact, contact.force_at(t))
+            self._add_contact_force_costs(r, costs, side, contact, contact.force_at(t, phase.hand_paths[side]))
         for side, frame in r.foot_frames.items():
             cone = crocoddyl.WrenchCone(np.eye(3), self.config.foot_friction, np.array(FOOT_HALF_SIZE_M) * 2, 4)
             costs.addCost(f"{side}_foot_wrench_cone", crocoddyl.CostModelResidual(
@@ -161,8 +185,11 @@ class ProblemBuilder:
 
     def _add_contact_force_costs(self, r: TrajOptRobot, costs: crocoddyl.CostModelSum, side: str,
                                  contact: HandContact, force_n: np.ndarray) -> None:
-        force = pin.Force(np.array([0.0, 0.0, float(contact.axis @ force_n)]), np.zeros(3))
-        residual = crocoddyl.ResidualModelContactForce(r.state, r.hand_frame(side, contact.face), force, 1, r.nu)
+        """The prescribed force: the whole 3-vector of a sliding contact (world-aligned), the normal of a 1-D one
+        (whose force is along the z of its rotated frame)."""
+        linear = force_n if contact.dimension == 3 else np.array([0.0, 0.0, float(contact.axis @ force_n)])
+        residual = crocoddyl.ResidualModelContactForce(r.state, r.hand_frame(side, contact.face),
+                                                       pin.Force(linear, np.zeros(3)), contact.dimension, r.nu)
         costs.addCost(f"{side}_palm_force", crocoddyl.CostModelResidual(r.state, residual), self.w.contact_force)
 
     @staticmethod

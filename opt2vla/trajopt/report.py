@@ -25,7 +25,7 @@ def plot_library(skill: str, knots: pa.Table, out: Path) -> Path:
     ids = np.asarray(knots.column("trajectory_id").to_pylist())
     t = np.asarray(knots.column("t_s").to_pylist())
     target = np.asarray(knots.column("target_force_n").to_pylist())
-    force = np.asarray(knots.column("hand_force_n").to_pylist()).reshape(-1, 2)
+    force = np.asarray(knots.column("hand_normal_force_n").to_pylist()).reshape(-1, 2)
     ref = np.asarray(knots.column("hand_force_ref_n").to_pylist()).reshape(-1, 2)
     u = np.asarray(knots.column("u").to_pylist()) if knots.num_rows else np.zeros((0, 29))
     cmap = plt.get_cmap("viridis")

@@ -3,14 +3,13 @@
 privileged teacher and the open-loop replay on every trajectory (seed 0, the evaluation's reset noise: task success,
 force MAE over the sustained window, falls) and print the closed loop's band ceiling on the new references
 (``prompt_band_ceiling.py``). The shelf's strong prompt could not pass its band with the former 2 s hold: the 1.9 s
-push at the box's friction force pulled the pooled command below 12 N (``plans.SHELF_HOLD_S`` is now 5 s). Writes
+push at the box's friction force pulled the pooled command below 12 N (the hold now runs to the 15 s episode). Writes
 ``.runs/shelf_plan/<TAG>/library.parquet`` (for ``dagger_rounds.py SKILL=shelf_push LIBRARY=...``) and ``teacher.json``.
 
     TAG=hold5 HOLD=5.0 OMP_NUM_THREADS=1 .venv/bin/python results/explorations/shelf_hold_plan.py
 
-Environment: TAG (required), PRESET (local), HOLD (the hold's duration, s; default ``plans.SHELF_HOLD_S``)."""
+Environment: TAG (required), PRESET (local), HOLD (the hold's duration, s; default the paper's, to a 15 s episode)."""
 
-import dataclasses
 import json
 import os
 from pathlib import Path
@@ -21,19 +20,13 @@ from prompt_band_ceiling import report as band_ceiling
 from opt2vla.control.rollout import replay_actor, teacher_actor
 from opt2vla.trajopt import plans
 from schemas.presets import get_preset
+from schemas.to_generation import SHELF_DURATION_S
 
 tag, preset = os.environ["TAG"], get_preset(os.environ.get("PRESET", "local"))
-hold_s = float(os.environ.get("HOLD", plans.SHELF_HOLD_S))
-original_plan = plans.shelf_plan
-
-
-def longer_hold(robot, params, force_n):
-    phases = original_plan(robot, params, force_n)
-    assert phases[-1].name == "hold"
-    return [*phases[:-1], dataclasses.replace(phases[-1], duration_s=hold_s)]
-
-
-plans.shelf_plan = longer_hold
+hold_s = float(os.environ.get("HOLD", SHELF_DURATION_S - plans.SHELF_BEFORE_HOLD_S))
+grid = preset.to_generation["shelf_push"].grid.model_copy(update={"duration_s": plans.SHELF_BEFORE_HOLD_S + hold_s})
+preset = preset.model_copy(update={"to_generation": {**preset.to_generation, "shelf_push": preset.to_generation[
+    "shelf_push"].model_copy(update={"grid": grid})}})
 out = Path(f".runs/shelf_plan/{tag}")
 out.mkdir(parents=True, exist_ok=True)
 library = solve_library(preset, "shelf_push", out)

@@ -62,3 +62,11 @@ def test_mujoco_and_pinocchio_agree():
     assert result["max_abs_ee_pos_err_m"] <= 1e-9
     assert result["n_actuated"] == 29
     assert result["total_mass_kg"] == pytest.approx(result["mujoco_total_mass_kg"])
+
+
+def test_the_hands_do_not_collide_with_each_other():
+    """Both hand colliders touch the scene, never each other (no plan expects hand-hand contact): the compiled model
+    excludes the pair of hand bodies (MuJoCo's signature: body1 << 16 | body2)."""
+    model = robot.build_robot_spec().compile()
+    left, right = sorted(model.body(g1.HAND_BODIES[s]).id for s in g1.HANDS)
+    assert (left << 16) | right in {int(sig) for sig in model.exclude_signature}

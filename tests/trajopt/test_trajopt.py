@@ -8,7 +8,14 @@ from opt2vla.trajopt import plans
 from opt2vla.trajopt.library import Case, case_groups, solve_group, summary_stats, tables
 from opt2vla.trajopt.problem import ProblemBuilder
 from opt2vla.trajopt.robot import trajopt_robot
-from opt2vla.trajopt.solve import CONTACT_GAP_TOLERANCE_M, _reference_forces, retarget_forces, solve_plan
+from opt2vla.trajopt.solve import (
+    CONTACT_GAP_TOLERANCE_M,
+    DRAG_JUDGED_SPEED_M_S,
+    knot_dynamics_residual,
+    reference_forces,
+    retarget_forces,
+    solve_plan,
+)
 from schemas.skills import BoxPickupParams, ShelfPushParams, WipeParams
 from schemas.to_generation import ToGenerationConfig, WipeGrid
 from schemas.trajopt import TrajOptConfig
@@ -29,11 +36,13 @@ def test_wipe_trajectories_are_valid_and_press_at_the_prescribed_force(wipe_resu
         assert traj.verdict["dynamics_residual"] <= 1e-6
         pressing = traj.hand_in_contact[:, 1] & np.array([p == "stroke" for p in traj.phase])
         assert pressing.sum() > 40
-        np.testing.assert_allclose(traj.hand_force_n[pressing, 1], case.force_n, atol=0.5)
+        np.testing.assert_allclose(traj.hand_normal_force_n[pressing, 1], case.force_n, atol=0.5)
+        np.testing.assert_allclose(traj.hand_force_n[pressing, 1, 2], case.force_n, atol=0.5)  # the normal is z
         assert not traj.hand_in_contact[:, 0].any()  # the left hand stays off the table
         # the palm is on the tabletop and strokes along the forward axis
         np.testing.assert_allclose(traj.ee_pos[pressing, 1, 2], case.scene.table_height_m, atol=2e-3)
-        assert np.ptp(traj.ee_pos[pressing, 1, 0]) > 0.06  # strokes of >= 5 cm (the success criterion)
+        assert np.ptp(traj.ee_pos[pressing, 1, 0]) > 0.11  # the 12 cm strokes, followed by the 3-D contact
+        assert traj.t_s[pressing][-1] - traj.t_s[pressing][0] >= 12.0  # the paper's long back-and-forth wipe
         # the feet do not move
         assert np.abs(traj.ee_pos[:, 2:] - traj.ee_pos[0, 2:]).max() < 1e-3
         assert np.all(np.abs(traj.u) <= trajopt_robot().torque_limits + 1e-9)
@@ -41,24 +50,22 @@ def test_wipe_trajectories_are_valid_and_press_at_the_prescribed_force(wipe_resu
 
 def test_force_retargeting_is_exact_for_the_dynamics(wipe_results):
     """Shifting the torques by -J^T df (base wrench taken by the feet) gives the new forces at the same motion: each
-    knot's force moves by exactly df from the warm start's own (which tracks its reference within the solver's
-    force residual, ~0.01 N on a stroke)."""
+    knot's force moves from the warm start's own to exactly the new prescribed force, its drag included."""
     (low_case, low), _ = wipe_results
     robot = trajopt_robot()
     phases = plans.wipe_plan(robot, low_case.scene, 14.0)
     problem, labels = ProblemBuilder(robot, CONFIG).build(phases)
     xs, _ = low.warm_start
-    us = retarget_forces(robot, low, _reference_forces(labels, phases), phases, labels)
+    us = retarget_forces(robot, low, reference_forces(labels, phases), phases, labels)
     problem.calc(xs, us)
     gaps = max(np.abs(m.state.diff(d.xnext, x)).max()
                for m, d, x in zip(problem.runningModels, problem.runningDatas, xs[1:], strict=True))
     assert gaps < 1e-6
     stroke = [k for k, (name, _) in enumerate(labels[:-1]) if name == "stroke"]
-    forces = [problem.runningDatas[k].differential.multibody.contacts.contacts.todict()["right_palm"].f.linear[2]
-              for k in stroke]
-    shifted = low.hand_force_n[stroke, 1] + 14.0 - low.hand_force_ref_n[stroke, 1]
-    np.testing.assert_allclose(forces, shifted, atol=1e-6)
-    np.testing.assert_allclose(forces, 14.0, atol=0.02)
+    forces = np.array([problem.runningDatas[k].differential.multibody.contacts.contacts.todict()["right_palm"].f.linear
+                       for k in stroke])
+    np.testing.assert_allclose(forces, reference_forces(labels, phases)[stroke, 1], atol=1e-6)  # drag included
+    np.testing.assert_allclose(forces[:, 2], 14.0, atol=1e-6)
 
 
 def test_a_grip_too_weak_for_the_box_is_rejected_with_a_reason():
@@ -96,30 +103,37 @@ def test_a_force_prescribed_off_the_surface_is_rejected():
     assert pushed.verdict["max_contact_gap_m"] <= CONTACT_GAP_TOLERANCE_M
 
 
-def test_stored_forces_balance_the_rigid_body_dynamics_at_every_knot(wipe_results):
-    """Pinocchio's inverse dynamics at each knot (the Euler step's acceleration) equals the TO torques plus the
-    stored foot wrenches and hand forces: the stored contact forces are the solution's (a cold solve included)."""
-    import pinocchio as pin
-
+def test_the_stored_knots_balance_the_dynamics_and_a_broken_convention_shows(wipe_results):
+    """The verdict's dynamics residual is computed from the stored knots (Pinocchio's inverse dynamics against the
+    torques, foot wrenches and hand forces): ~1e-12 on a cold solve and a warm one, and well above 1e-3 when the
+    stored base quaternion's order is wrong (w first), or the hand force loses its drag."""
     robot = trajopt_robot()
-    (case, traj), _ = wipe_results  # the group's first trajectory is solved cold
-    phases = {p.name: p for p in case.phases()}
-    model, data = robot.model, robot.model.createData()
-    worst = 0.0
-    for k in range(len(traj.t_s) - 1):
-        q, v = traj.q[k], traj.v[k]
-        acceleration = (traj.v[k + 1] - v) / (traj.t_s[k + 1] - traj.t_s[k])
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        generalized = np.concatenate([np.zeros(6), traj.u[k]])
-        for i, frame in enumerate(robot.foot_frames.values()):
-            generalized += pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED).T @ traj.foot_wrench[k, i]
-        contact = phases[traj.phase[k]].contacts.get("right")
-        if contact is not None:
-            jac = pin.getFrameJacobian(model, data, robot.hand_frame("right", contact.face), pin.LOCAL_WORLD_ALIGNED)
-            generalized += jac[:3].T @ (contact.axis * traj.hand_force_n[k, 1])
-        worst = max(worst, float(np.abs(pin.rnea(model, data, q, v, acceleration) - generalized).max()))
-    assert worst < 1e-6
+    for case, traj in wipe_results:
+        phases = case.phases()
+        assert traj.verdict["dynamics_residual"] == knot_dynamics_residual(robot, traj, phases) < 1e-6
+    case, traj = wipe_results[0]
+    wrong_order = type(traj)(**{**traj.__dict__, "q": traj.q.copy()})
+    wrong_order.q[:, 3:7] = traj.q[:, [6, 3, 4, 5]]
+    assert knot_dynamics_residual(robot, wrong_order, case.phases()) > 1e-3
+    no_drag = type(traj)(**{**traj.__dict__, "hand_force_n": traj.hand_force_n.copy()})
+    no_drag.hand_force_n[:, :, :2] = 0.0
+    assert knot_dynamics_residual(robot, no_drag, case.phases()) > 1e-3
+
+
+def test_the_wiping_palm_feels_coulomb_drag_against_its_slip(wipe_results):
+    """Where the palm slides, the table's tangential force on it is mu f_n (the plan's table friction) against the
+    palm's velocity, within 10 % (the verdict's check, recomputed here), and it reverses with the stroke."""
+    for case, traj in wipe_results:
+        mu = case.scene.table_friction
+        velocity = np.gradient(traj.ee_pos[:, 1], traj.t_s, axis=0)
+        sliding = (np.array([p == "stroke" for p in traj.phase])
+                   & (np.linalg.norm(velocity[:, :2], axis=1) > DRAG_JUDGED_SPEED_M_S))
+        tangential, normal = traj.hand_force_n[sliding, 1, :2], traj.hand_force_n[sliding, 1, 2]
+        np.testing.assert_allclose(np.linalg.norm(tangential, axis=1), mu * normal, rtol=0.1)
+        direction = velocity[sliding, :2] / np.linalg.norm(velocity[sliding, :2], axis=1, keepdims=True)
+        assert np.all(np.einsum("ki,ki->k", tangential, direction) < -0.9 * mu * normal)
+        assert (tangential[:, 0] > 0).any() and (tangential[:, 0] < 0).any()
+        assert traj.verdict["max_drag_error"] <= 0.1
 
 
 def test_tables_keep_invalid_trajectories_only_in_the_stats(wipe_results):
@@ -170,9 +184,10 @@ def test_squeeze_forces_push_the_palms_outward_and_balance_the_dynamics():
     generalized = np.concatenate([np.zeros(6), u])
     for i, frame in enumerate(robot.foot_frames.values()):
         generalized += pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED).T @ traj.foot_wrench[k, i]
-    for i, (side, outward) in enumerate((("left", 1.0), ("right", -1.0))):
+    for i, side in enumerate(("left", "right")):
         jac = pin.getFrameJacobian(model, data, robot.palm_frames[side], pin.LOCAL_WORLD_ALIGNED)
-        generalized += outward * jac[1] * traj.hand_force_n[k, i]
+        generalized += jac[:3].T @ traj.hand_force_n[k, i]
+    np.testing.assert_allclose(traj.hand_force_n[k, :, 1], [10.0, -10.0], atol=0.5)  # outward on each palm
     gravity_and_bias = pin.rnea(model, data, q, v, np.zeros(model.nv))
     assert np.abs(generalized - gravity_and_bias).max() < 0.5  # N or N m; small accelerations remain at rest
     np.testing.assert_allclose(traj.ee_pos[k, :2, 1], [0.12, -0.12], atol=2e-3)
