@@ -17,9 +17,10 @@ from __future__ import annotations
 
 STAGE_VERSIONS: dict[str, str] = {
     "to_generation": "to_generation-2",  # 2: wiping plans Coulomb drag (a 3-D contact), 15 s back-and-forth wipes,
-    # 20 s pickups, 15 s shelf pushes, forces as 3-vectors, the dynamics residual from the knots (was 0.1.0+713c08e644fc)
+    # 20 s pickups, 15 s shelf pushes, forces as 3-vectors, the dynamics residual from the knots, rubber-on-cardboard
+    # grips with a 20 % margin (was 0.1.0+713c08e644fc)
     "fct_training": "fct_training-2",  # 2: the wiping pad's friction 0.3-0.6 drawn per episode, a compliant pad,
-    # the teacher's drag correction, no hand-hand contact (was 0.1.0+c37ae48631af)
+    # the teacher's drag correction, no hand-hand contact, hand pads mu 1.0 (was 0.1.0+c37ae48631af)
     "rollouts": "rollouts-5",  # 2: episodes.json in LeRobot's (recording) order (was 0.1.0+d3e1e62158e6);
     # 3: palm force vectors and wrist wrenches in the frames and the log; 4: the MCAP camera as H.264; 5: the
     # episode's table friction in its metadata

@@ -96,7 +96,7 @@ PRESETS: dict[str, Preset] = {
     "smoke": Preset(name="smoke", to_generation=_to(  # the shortest references (one double stroke, 2 s holds)
         WipeGrid(forces_n=(5.0, 15.0), duration_s=5.2),
         ShelfPushGrid(forces_n=(5.0, 15.0), duration_s=6.2),
-        BoxPickupGrid(forces_n=(5.0, 15.0), masses_kg=(1.0,), duration_s=5.6),
+        BoxPickupGrid(forces_n=(7.0, 15.0), masses_kg=(1.0,), duration_s=5.6),
     ), fct_training=PPOSettings(num_envs=4, iterations=2, num_steps_per_env=8, hidden_dims=(32, 32),
                                 num_learning_epochs=1, num_mini_batches=1, imitation_rounds=1, imitation_steps=20,
                                 init_noise_std=_FINE_TUNE_STD),
@@ -107,14 +107,14 @@ PRESETS: dict[str, Preset] = {
     "local": Preset(name="local", to_generation=_to(
         WipeGrid(forces_n=_LOCAL_FORCES, table_heights_m=(0.66, 0.67, 0.68)),
         ShelfPushGrid(forces_n=_LOCAL_FORCES, box_offsets_m=((0.0, 0.0), (0.03, 0.0), (0.0, 0.03), (-0.02, -0.02))),
-        BoxPickupGrid(forces_n=(3.0, *_LOCAL_FORCES[1:]), box_offsets_m=((0.0, 0.0), (0.02, 0.02))),
+        BoxPickupGrid(forces_n=(3.5, *_LOCAL_FORCES[1:]), box_offsets_m=((0.0, 0.0), (0.02, 0.02))),
     ), fct_training=PPOSettings(num_envs=64, iterations=0, imitation_rounds=3),
         rollouts=RolloutConfig(episodes=12, episodes_per_shard=6, simulations_per_batch=6, recorder="teacher"),
         release=ReleaseConfig(name="g1-force-local"), vla=VlaTrainingConfig(steps=_LOCAL_VLA_STEPS)),
     "bench": Preset(name="bench", to_generation=_to(
         WipeGrid(forces_n=_BENCH_FORCES, table_heights_m=(0.66, 0.67, 0.68), stroke_angles_deg=(-20.0, 0.0, 20.0)),
         ShelfPushGrid(forces_n=_BENCH_FORCES, box_offsets_m=_SHELF_POSITIONS),
-        BoxPickupGrid(forces_n=(3.0, *_BENCH_FORCES[4:]),
+        BoxPickupGrid(forces_n=(3.5, *_BENCH_FORCES[4:]),
                       box_offsets_m=((0.0, 0.0), (0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02))),
     ), fct_training=_BENCH_TRAINING, fct_training_by_skill={"shelf_push": _BENCH_SHELF_TRAINING},
         rollouts=RolloutConfig(episodes=_BENCH_EPISODES, episodes_per_shard=5, simulations_per_batch=5,

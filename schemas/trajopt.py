@@ -31,10 +31,11 @@ class TrajOptConfig(BaseModel):
     knot_dt_s: float = Field(0.04, gt=0.005, le=0.1, description="time between knots (s)")
     max_iterations: int = Field(60, ge=1, le=1000)
     convergence_tolerance: float = Field(0.1, gt=0, description="solver stopping criterion (expected improvement)")
-    hand_friction: float = Field(1.5, gt=0, le=2, description=(
-        "friction coefficient assumed at the palms: the simulator's hand pads' (``HAND_PAD_FRICTION``), so that what "
-        "the TO judges carriable is what the simulator carries (at 1.0 a 1 kg box at the paper's 5 N per hand is at "
-        "the static limit and any lift acceleration leaves the cone)"))
+    hand_friction: float = Field(1.0, gt=0, le=2, description=(
+        "friction coefficient assumed at the palms: the simulator's hand pads' (``HAND_PAD_FRICTION``, rubber on "
+        "cardboard), so that what the TO judges carriable is what the simulator carries"))
+    grip_margin: float = Field(1.2, ge=1.0, le=3.0, description=(
+        "a carried box's grip must hold this multiple of the force that accelerates the box and bears its weight"))
     foot_friction: float = Field(0.6, gt=0, le=2, description="friction coefficient assumed at the feet")
     contact_gains: tuple[float, float] = Field(
         (200.0, 28.0), description=(

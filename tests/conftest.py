@@ -20,13 +20,15 @@ from opt2vla.control.references import ReferenceLibrary  # noqa: E402
 from opt2vla.trajopt.library import Case, solve_group, tables  # noqa: E402
 from schemas.skills import BoxPickupParams  # noqa: E402
 from schemas.trajopt import TrajOptConfig  # noqa: E402
+from tests.cases import short_s  # noqa: E402
 from tests.storage.seaweed import s3_server  # noqa: E402,F401  (one SeaweedFS for the whole session)
 
 
 @pytest.fixture(scope="session")
 def library_tables() -> tuple[pa.Table, pa.Table]:
     """The knot and stats tables of two pickup trajectories (8 and 14 N) solved with whole-body TO."""
-    cases = [Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), f) for f in (8.0, 14.0)]
+    cases = [Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), f, duration_s=short_s("box_pickup"))
+             for f in (8.0, 14.0)]
     return tables(solve_group(cases, TrajOptConfig()))
 
 

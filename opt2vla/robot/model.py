@@ -36,11 +36,11 @@ CHEST_CAMERA = "chest_camera"
 CHEST_CAMERA_RESOLUTION = (320, 240)
 PALM_CONTACT_SLOTS = 10
 HOME_KEYFRAME = "home"
-HAND_PAD_FRICTION = 1.5
-"""Sliding friction of the hand pads (the TO assumes the same, ``schemas/trajopt.py`` ``hand_friction``). Generous:
-rubber grip pads are rated ~1-2, but rubber on cardboard is nearer 0.8-1.0, and at 0.8 the lightest grip of the
-paper's per-mass ranges (0.5 kg at 3 N per hand: 2 x 0.8 x 3 = 4.8 N < 4.9 N weight) cannot hold; so the gentle
-pickup band is feasible only through this value (a known shortcut, the README's *Known shortcuts*)."""
+HAND_PAD_FRICTION = 1.0
+"""Sliding friction of the hand pads on the boxes (the TO assumes the same, ``schemas/trajopt.py``
+``hand_friction``): rubber on cardboard, mu ~ 0.8-1.0 in engineering friction tables; the upper end. With it the
+lightest grips of the paper's per-mass ranges (0.5 kg at 3 N, 1 kg at 5 N, 2 kg at 10 N per hand) cannot carry
+their box with the TO's 20 % margin over the lift's acceleration, and the library drops them with that reason."""
 HAND_PAD_TORSIONAL_FRICTION_M = 0.03
 """Torsional friction (condim 6): about the radius of a pad pressed flat (m). Resists the box pivoting about the
 grip axis when the palms hold it off its centre of mass."""

@@ -260,7 +260,8 @@ def judge(robot: TrajOptRobot, config: TrajOptConfig, traj: Trajectory, phases: 
         "torque limit exceeded": torque_margin >= -1e-9,
         "joint limit exceeded": joint_margin >= -1e-3,
         "foot slips or lifts (friction cone)": foot_friction_margin >= -FRICTION_TOLERANCE_N and normal.min() > 0.0,
-        "grip cannot carry the box (friction cone)": grip_margin >= -FRICTION_TOLERANCE_N,
+        f"grip cannot carry the box with a {config.grip_margin - 1:.0%} friction margin": (
+            grip_margin >= -FRICTION_TOLERANCE_N),
         f"force prescribed off the surface (gap above {CONTACT_GAP_TOLERANCE_M * 1000:.0f} mm)":
             contact_gap <= CONTACT_GAP_TOLERANCE_M,
         f"hand force error above {max_force_error_n} N": force_error <= max_force_error_n,
@@ -298,9 +299,9 @@ def max_drag_error(traj: Trajectory, phases: list[Phase]) -> float:
 
 
 def _grip_friction_margin_n(config: TrajOptConfig, traj: Trajectory, phases: list[Phase]) -> float:
-    """Least margin (N) of a carried box's grip: each palm's friction ``mu f_n`` against half the force that
-    accelerates the box and holds it against gravity, ``m (a - g)``, in the face plane (the box's acceleration is
-    the palms' midpoint's; the faces are normal to y). Infinite when nothing is carried."""
+    """Least margin (N) of a carried box's grip: each palm's friction ``mu f_n`` against ``grip_margin`` times half
+    the force that accelerates the box and holds it against gravity, ``m (a - g)``, in the face plane (the box's
+    acceleration is the palms' midpoint's; the faces are normal to y). Infinite when nothing is carried."""
     carried = {p.name: p.carried_mass_kg for p in phases}
     mass = np.array([carried[name] for name in traj.phase])
     if not mass.any():
@@ -309,7 +310,8 @@ def _grip_friction_margin_n(config: TrajOptConfig, traj: Trajectory, phases: lis
     acceleration = np.gradient(np.gradient(middle, traj.t_s, axis=0), traj.t_s, axis=0)
     acceleration[:, 2] += GRAVITY_M_S2
     in_face_plane = np.linalg.norm(acceleration[:, [0, 2]], axis=1)
-    margin = config.hand_friction * traj.hand_normal_force_n.min(axis=1) - mass * in_face_plane / 2
+    margin = (config.hand_friction * traj.hand_normal_force_n.min(axis=1)
+              - config.grip_margin * mass * in_face_plane / 2)
     return float(margin[mass > 0].min())
 
 

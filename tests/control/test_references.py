@@ -8,11 +8,13 @@ from opt2vla.skills import get_skill
 from opt2vla.trajopt.library import Case, solve_group, tables
 from schemas.skills import BoxPickupParams
 from schemas.trajopt import TrajOptConfig
+from tests.cases import short_s
 
 
 @pytest.fixture(scope="module")
 def solved():
-    cases = [Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), f) for f in (8.0, 12.0)]
+    cases = [Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), f, duration_s=short_s("box_pickup"))
+             for f in (8.0, 12.0)]
     results = solve_group(cases, TrajOptConfig())
     knots, _ = tables(results)
     return results, ReferenceLibrary(knots)

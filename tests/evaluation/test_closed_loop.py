@@ -28,9 +28,11 @@ from opt2vla.vla.policy import Opt2VlaConfig, Opt2VlaPolicy
 from schemas.control import Variant
 from schemas.skills import BoxPickupParams, ShelfPushParams, WipeParams
 from schemas.trajopt import TrajOptConfig
+from tests.cases import short_s
 
-CASES = {"wipe": Case("wipe", WipeParams(), 10.0), "shelf_push": Case("shelf_push", ShelfPushParams(), 10.0),
-         "box_pickup": Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), 10.0)}
+CASES = {"wipe": Case("wipe", WipeParams(), 10.0, duration_s=short_s("wipe")),
+         "shelf_push": Case("shelf_push", ShelfPushParams(), 10.0, duration_s=short_s("shelf_push")),
+         "box_pickup": Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), 10.0, duration_s=short_s("box_pickup"))}
 
 
 def _library(skill: str) -> ReferenceLibrary:

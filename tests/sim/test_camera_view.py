@@ -14,13 +14,14 @@ from opt2vla.trajopt.library import Case, solve_group, tables
 from schemas.control import ControlEnvConfig, Variant
 from schemas.skills import BoxPickupParams, ShelfPushParams, WipeParams
 from schemas.trajopt import TrajOptConfig
+from tests.cases import short_s
 
 PARAMS = {"wipe": WipeParams(), "shelf_push": ShelfPushParams(), "box_pickup": BoxPickupParams()}
 
 
 @pytest.mark.parametrize("skill", list(PARAMS))
 def test_both_palms_and_the_object_stay_in_view_through_an_episode(skill):
-    knots, _ = tables(solve_group([Case(skill, PARAMS[skill], 10.0)], TrajOptConfig()))
+    knots, _ = tables(solve_group([Case(skill, PARAMS[skill], 10.0, duration_s=short_s(skill))], TrajOptConfig()))
     library = ReferenceLibrary(knots)
     env = ForceTrackingEnv(skill, library, Variant.FCT, 1, ControlEnvConfig(randomization=EVALUATION_RANDOMIZATION),
                            seed=0, n_workers=1, trajectories=np.array([0]))

@@ -69,24 +69,23 @@ def test_force_retargeting_is_exact_for_the_dynamics(wipe_results):
 
 
 def test_a_grip_too_weak_for_the_box_is_rejected_with_a_reason():
-    case = Case("box_pickup", BoxPickupParams(box_mass_kg=2.0), 3.0)  # 3 N cannot carry 1 kg per hand
+    case = Case("box_pickup", BoxPickupParams(box_mass_kg=2.0), 3.0, duration_s=5.6)  # 3 N cannot carry 1 kg a hand
     ((_, traj),) = solve_group([case], CONFIG)
     assert not traj.verdict["valid"]
-    assert "grip cannot carry the box" in traj.verdict["reason"]
+    assert "grip cannot carry the box with a 20% friction margin" in traj.verdict["reason"]
     # the lift's acceleration asks for more than the static weight
-    assert traj.verdict["grip_friction_margin_n"] < CONFIG.hand_friction * 3.0 - 2.0 * 9.81 / 2 < 0
+    assert traj.verdict["grip_friction_margin_n"] < CONFIG.hand_friction * 3.0 - 1.2 * 2.0 * 9.81 / 2 < 0
 
 
-def test_the_grip_cone_counts_the_lift_acceleration():
-    """1 kg at 5 N per hand with palm friction 1.0 holds the box's weight statically (+0.1 N), but not while the
-    lift accelerates it: rejected. With the hand pads' friction (the default) it is carried."""
-    case = Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), 5.0)
-    ((_, weak),) = solve_group([case], TrajOptConfig(hand_friction=1.0))
-    assert 1.0 * 5.0 - 9.81 / 2 > 0 > weak.verdict["grip_friction_margin_n"]
-    assert "grip cannot carry the box" in weak.verdict["reason"]
-    ((_, pads),) = solve_group([case], CONFIG)
-    assert pads.verdict["valid"], pads.verdict["reason"]
-    assert CONFIG.hand_friction == HAND_PAD_FRICTION  # one contact model for the TO and the simulator
+def test_the_grip_keeps_a_margin_over_the_lift_acceleration():
+    """With rubber-on-cardboard pads (mu 1.0), 1 kg at the paper's lightest 5 N per hand holds the box's weight
+    statically (5.0 > 4.9 N) but not with a 20 % margin over the lift: rejected, as is 6.0 N (the lift's 0.58 m/s^2
+    peak asks for 6.2 N); 6.5 N is carried. One contact model for the TO and the simulator."""
+    cases = [Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), f, duration_s=5.6) for f in (5.0, 6.0, 6.5)]
+    verdicts = [traj.verdict for _, traj in solve_group(cases, CONFIG)]
+    assert [v["valid"] for v in verdicts] == [False, False, True], [v["reason"] for v in verdicts]
+    assert CONFIG.hand_friction * 5.0 - 9.81 / 2 > 0 > verdicts[0]["grip_friction_margin_n"]
+    assert CONFIG.hand_friction == HAND_PAD_FRICTION == 1.0
 
 
 def test_a_force_prescribed_off_the_surface_is_rejected():
@@ -97,7 +96,7 @@ def test_a_force_prescribed_off_the_surface_is_rejected():
     verdict = solve_plan(robot, CONFIG, without_touch).verdict
     assert not verdict["valid"] and "force prescribed off the surface" in verdict["reason"]
     assert verdict["max_contact_gap_m"] > 0.005
-    shelf = Case("shelf_push", ShelfPushParams(), 10.0)  # the hand's surface moves with the pushed box
+    shelf = Case("shelf_push", ShelfPushParams(), 10.0, duration_s=6.2)  # the hand's surface moves with the box
     ((_, pushed),) = solve_group([shelf], CONFIG)
     assert pushed.verdict["valid"], pushed.verdict["reason"]
     assert pushed.verdict["max_contact_gap_m"] <= CONTACT_GAP_TOLERANCE_M
@@ -171,7 +170,7 @@ def test_squeeze_forces_push_the_palms_outward_and_balance_the_dynamics():
     palms sit on the box faces (the 1D contact reference is not mirrored)."""
     import pinocchio as pin
 
-    case = Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), 10.0)
+    case = Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), 10.0, duration_s=5.6)
     ((_, traj),) = solve_group([case], CONFIG)
     assert traj.verdict["valid"], traj.verdict["reason"]
     robot = trajopt_robot().carrying(1.0)
@@ -199,7 +198,7 @@ def test_pickup_replayed_open_loop_in_mujoco_squeezes_and_lifts_the_box():
     from opt2vla.skills.box_pickup import box_pickup_success
     from opt2vla.trajopt.replay import replay
 
-    case = Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), 10.0)
+    case = Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), 10.0, duration_s=5.6)
     ((_, traj),) = solve_group([case], CONFIG)
     result = replay("box_pickup", case.scene, traj)
     holding = result.t_s > traj.t_s[-1] - 2.0
