@@ -82,6 +82,10 @@ def palm_contact_slots(values: np.ndarray) -> np.ndarray:
     return values.reshape(*values.shape[:-1], PALM_CONTACT_SLOTS, PALM_CONTACT_SLOT_SIZE)
 
 
+def palm_normal_sensor_name(side: str) -> str:
+    return f"{side}_palm_normal"
+
+
 def wrist_site_name(side: str) -> str:
     return f"{side}_wrist_ft"
 
@@ -186,6 +190,8 @@ def _add_sensors(spec: mujoco.MjSpec) -> None:
             objname=hand_geom_name(side),
             intprm=[sum(1 << int(f) for f in PALM_CONTACT_FIELDS), 2, PALM_CONTACT_SLOTS],  # reduce=maxforce
         )
+        spec.add_sensor(name=palm_normal_sensor_name(side), type=mujoco.mjtSensor.mjSENS_FRAMEZAXIS,
+                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"{side}_palm")  # the palm face's outward normal
         spec.body(g1.HAND_BODIES[side]).add_site(name=wrist_site_name(side), size=[0.005, 0.005, 0.005], group=4)
         force, torque = wrist_sensor_names(side)
         for name, kind in ((force, mujoco.mjtSensor.mjSENS_FORCE), (torque, mujoco.mjtSensor.mjSENS_TORQUE)):

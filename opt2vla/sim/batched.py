@@ -67,8 +67,8 @@ class Sensing:
     joint_vel: np.ndarray  # (N, 29)
     joint_torque: np.ndarray  # (N, 29) applied actuator torque, after clipping
     arm_torque: np.ndarray  # (N, 14)
-    palm_force: np.ndarray  # (N, 2) left, right: summed contact normal force (N)
-    palm_force_vec: np.ndarray  # (N, 2, 3) left, right: summed contact force on the hand, world frame (N)
+    palm_force: np.ndarray  # (N, 2) left, right: contact normal force on the hand's contact face (N)
+    palm_force_vec: np.ndarray  # (N, 2, 3) left, right: contact force on that face, world frame (N)
     wrist_wrench: np.ndarray  # (N, 2, 6) left, right: force (N) and torque (N m) of the wrist F/T sensors, hand frame
     ee_pos: np.ndarray  # (N, 4, 3) left palm, right palm, left foot, right foot
 
@@ -125,6 +125,8 @@ class BatchedSim:
         self._torque = _sensor_slice_range(m, [robot.joint_torque_sensor_name(j) for j in g1.JOINT_NAMES])
         self._ee = _sensor_slice_range(m, [robot.ee_pos_sensor_name(s) for s in g1.END_EFFECTOR_SITES])
         self._palm = [_sensor_slice(m, robot.palm_force_sensor_name(side)) for side in g1.HANDS]
+        self._palm_normal = _sensor_slice_range(m, [robot.palm_normal_sensor_name(side) for side in g1.HANDS])
+        self._face_sign = face_signs(skill)
         self._wrist = _sensor_slice_range(m, [n for side in g1.HANDS for n in robot.wrist_sensor_names(side)])
         self.reset()
 
@@ -258,8 +260,9 @@ class BatchedSim:
         qpos, qvel, sensors = self._gather("qpos", ids), self._gather("qvel", ids), self._gather("sensordata", ids)
         n = qpos.shape[0]
         rot_t = np.swapaxes(quat_to_matrix(qpos[:, 3:7]), 1, 2)
-        contacts = [robot.palm_contact_slots(sensors[:, s]) for s in self._palm]
-        palm = np.stack([c[:, :, 0].sum(axis=1) for c in contacts], 1)
+        inward = self._face_sign[None, :, None] * sensors[:, self._palm_normal].reshape(n, 2, 3)
+        faces = [face_contact_force(robot.palm_contact_slots(sensors[:, s]), inward[:, h])
+                 for h, s in enumerate(self._palm)]
         torque = sensors[:, self._torque]
         return Sensing(
             time_s=self._gather("time", ids),
@@ -272,8 +275,8 @@ class BatchedSim:
             joint_vel=qvel[:, 6:N_ROBOT_QVEL],
             joint_torque=torque,
             arm_torque=torque[:, ARM_JOINT_IDS],
-            palm_force=palm,
-            palm_force_vec=np.stack([contact_force_world(c) for c in contacts], 1),
+            palm_force=np.stack([normal for normal, _ in faces], 1),
+            palm_force_vec=np.stack([vector for _, vector in faces], 1),
             wrist_wrench=sensors[:, self._wrist].reshape(n, 2, 6),
             ee_pos=sensors[:, self._ee].reshape(n, 4, 3),
         )
@@ -316,12 +319,28 @@ SENSOR_NORMAL_SIGN = -1.0
 """A contact sensor's normal points from its own geom (the hand) to the other: the force on the hand is against it."""
 
 
-def contact_force_world(slots: np.ndarray) -> np.ndarray:
-    """The summed world-frame contact force of a palm contact sensor's slots (..., slots, 9: contact-frame force,
-    normal, first tangent; ``robot.PALM_CONTACT_FIELDS``), as the force on the hand; empty slots are zeros."""
+FACE_CONE_COS = float(np.cos(np.radians(45.0)))
+"""A contact belongs to a hand face when its normal force on the hand is within 45 degrees of the face's inward
+normal (the box collider's faces are 90 degrees apart)."""
+
+
+def face_signs(skill: Skill) -> np.ndarray:
+    """(2,): per hand, the sign that turns the palm's outward normal into its contact face's inward normal: -1 for
+    the palm face (pressed, it is pushed against its outward normal), +1 for the back of the hand (the shelf push)."""
+    return np.array([1.0 if skill.contact_faces.get(h) is not None and skill.contact_faces[h].face == "back" else -1.0
+                     for h in range(len(g1.HANDS))])
+
+
+def face_contact_force(slots: np.ndarray, inward: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The normal force (...,) and the world-frame force on the hand (..., 3) of the contacts on one face of a hand,
+    from its contact sensor's slots (..., slots, 9: contact-frame force, normal, first tangent;
+    ``robot.PALM_CONTACT_FIELDS``; empty slots are zeros) and the face's inward normal (..., 3, world). The label is
+    the face's, not the collider's: a box resting on the back of a pressing palm does not add to its force."""
     force, normal, tangent = slots[..., 0:3], slots[..., 3:6], slots[..., 6:9]
+    on_face = np.einsum("...si,...i->...s", SENSOR_NORMAL_SIGN * normal, inward) >= FACE_CONE_COS
     frame = np.stack([normal, tangent, np.cross(normal, tangent)], -2)  # rows: the contact frame's axes
-    return SENSOR_NORMAL_SIGN * np.einsum("...i,...ij->...j", force, frame).sum(axis=-2)
+    world = SENSOR_NORMAL_SIGN * np.einsum("...si,...sij->...sj", force, frame)
+    return (force[..., 0] * on_face).sum(axis=-1), (world * on_face[..., None]).sum(axis=-2)
 
 
 def _sensor_slice_range(model: mujoco.MjModel, names: Sequence[str]) -> np.ndarray:

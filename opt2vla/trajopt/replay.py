@@ -14,7 +14,7 @@ import numpy as np
 
 from opt2vla.robot import model as robot
 from opt2vla.robot.pinocchio_model import pin_to_mj_q
-from opt2vla.sim.batched import CONTROL_DT_S, N_ROBOT_QPOS, SUBSTEPS
+from opt2vla.sim.batched import CONTROL_DT_S, N_ROBOT_QPOS, SUBSTEPS, face_contact_force, face_signs
 from opt2vla.skills import get_skill
 from opt2vla.trajopt.solve import Trajectory
 
@@ -38,6 +38,7 @@ def replay(skill: str, scene, trajectory: Trajectory) -> Replay:
     mujoco.mj_forward(model, data)
     kp = model.actuator_gainprm[:, 0]
     palm_sensors = [model.sensor(robot.palm_force_sensor_name(s)) for s in ("left", "right")]
+    signs = face_signs(get_skill(skill))
     times = np.arange(0.0, trajectory.t_s[-1], CONTROL_DT_S)
     forces, refs, palms, heights = [], [], [], []
     for t in times:
@@ -46,8 +47,9 @@ def replay(skill: str, scene, trajectory: Trajectory) -> Replay:
         data.ctrl[:] = joints + torque / kp
         for _ in range(SUBSTEPS):
             mujoco.mj_step(model, data)
-        forces.append([robot.palm_contact_slots(data.sensordata[s.adr[0]: s.adr[0] + s.dim[0]])[:, 0].sum()
-                       for s in palm_sensors])
+        forces.append([face_contact_force(robot.palm_contact_slots(data.sensordata[s.adr[0]: s.adr[0] + s.dim[0]]),
+                                          sign * data.site(f"{side}_palm").xmat.reshape(3, 3)[:, 2])[0]
+                       for s, sign, side in zip(palm_sensors, signs, ("left", "right"), strict=True)])
         refs.append([np.interp(t, trajectory.t_s, trajectory.hand_force_ref_n[:, i]) for i in range(2)])
         palms.append([data.site(f"{s}_palm").xpos.copy() for s in ("left", "right")])
         heights.append(data.qpos[2])

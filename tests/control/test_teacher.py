@@ -82,6 +82,15 @@ def test_a_push_commanded_to_stop_short_of_the_wall_still_brings_the_box_there()
     assert outcome.success and not outcome.fell
 
 
+def test_the_idle_hand_reads_no_force_where_the_pushing_hand_passes_close():
+    """At +3 cm box offset the pushing right hand passes within the left hand's collider; the hands do not collide,
+    so the idle left palm's force label stays at zero through the push and the hold."""
+    library = _library([Case("shelf_push", ShelfPushParams(box_offset_y_m=0.03), 10.0,
+                             duration_s=short_s("shelf_push"))])
+    [outcome] = _teacher_episodes("shelf_push", library)
+    assert outcome.success and np.array(outcome.palm_force_n)[:, 0].max() <= 0.5
+
+
 def test_the_guarded_push_leads_only_once_the_reference_push_has_ended():
     """A touching palm on its reference, the box short of the wall: while the plan's palm still moves along the
     push, the label follows the plan (the same as a lead-free teacher's); once the plan's palm stands still, the lead

@@ -49,3 +49,25 @@ def test_a_recorded_batch_holds_consistent_frames_logs_and_metadata(library, tmp
     decoded = decode_h264(episodes[0].camera)  # the MCAP's video is the dataset's frames
     assert len(decoded) == len(episodes[0].frames["image"])
     assert np.abs(decoded[-1].astype(int) - episodes[0].frames["image"][-1].astype(int)).mean() < 8
+
+
+def test_recorded_wipes_carry_the_table_friction_they_were_simulated_with():
+    """Each wiping episode draws its pad-table friction from the randomization's range; the simulated tabletop
+    has it and the episode's metadata records it."""
+    from opt2vla.control.references import ReferenceLibrary
+    from opt2vla.control.rollout import teacher_actor
+    from opt2vla.trajopt.library import Case, solve_group, tables
+    from schemas.control import Randomization
+    from schemas.skills import WipeParams
+    from schemas.trajopt import TrajOptConfig
+    from tests.cases import short_s
+
+    knots, _ = tables(solve_group([Case("wipe", WipeParams(), 10.0, duration_s=short_s("wipe"))], TrajOptConfig()))
+    library = ReferenceLibrary(knots)
+    specs = [EpisodeSpec(index=i, trajectory=0, appearance=i) for i in range(2)]
+    episodes = record_batch("wipe", library, teacher_actor, specs, seed=0)
+    low, high = Randomization().table_friction
+    mus = [ep.summary()["table_friction"] for ep in episodes]
+    assert all(low <= mu <= high for mu in mus) and mus[0] != mus[1]
+    assert library.scenes[0]["table_friction"] == (low + high) / 2  # the plan's drag: the range's middle
+    assert all(ep.scene["table_friction"] == mu for ep, mu in zip(episodes, mus, strict=True))

@@ -7,7 +7,7 @@ import pytest
 
 from opt2vla.robot import g1_constants as g1
 from opt2vla.robot import model as robot
-from opt2vla.sim.batched import BatchedSim, ResetNoise, contact_force_world
+from opt2vla.sim.batched import BatchedSim, ResetNoise, face_contact_force
 from opt2vla.skills import get_skill
 from tests.holding import holding_set_points
 
@@ -82,8 +82,9 @@ def _settle(spec: mujoco.MjSpec, seconds: float, each_step=None, palm_load_n: di
         if k >= n_steps - 500:
             slots = {s: robot.palm_contact_slots(data.sensordata[sen.adr[0]: sen.adr[0] + sen.dim[0]])
                      for s, sen in sensors.items()}
-            readings.append({s: slots[s][:, 0].sum() for s in sensors}
-                            | {f"{s}_vec": contact_force_world(slots[s]) for s in sensors}
+            palm = {s: face_contact_force(slots[s], -data.site(f"{s}_palm").xmat.reshape(3, 3)[:, 2]) for s in sensors}
+            readings.append({s: palm[s][0] for s in sensors} | {f"{s}_vec": palm[s][1] for s in sensors}
+                            | {f"{s}_collider": slots[s][:, 0].sum() for s in sensors}
                             | {f"{s}_wrist": data.sensordata[w.adr[0]: w.adr[0] + 3].copy() for s, w in wrists.items()})
     return model, data, readings
 
@@ -107,6 +108,25 @@ def test_box_resting_on_an_upturned_palm_reads_its_weight(mass_kg):
     assert np.mean([r["left_vec"] for r in readings], 0) == pytest.approx([0.0, 0.0, -weight], abs=0.05 * weight)
     wrist = np.linalg.norm(np.mean([r["left_wrist"] for r in readings], 0))
     assert wrist == pytest.approx(weight + hand_kg * GRAVITY, rel=0.03)
+
+
+def test_a_box_on_the_back_of_the_hand_is_not_palm_force():
+    """The palm force is the palm face's contact force, not the collider's: a 1 kg box resting on the back of a
+    palm-down hand loads the collider with its weight and the palm face with nothing."""
+    palm_point = np.array([0.0, 0.0, 1.0])
+    spec = _fixed_base_robot("left", np.array([0.0, 0.0, -1.0]), palm_point)
+    data = mujoco.MjData(spec.compile())
+    data.qpos[:] = robot.default_qpos()[7:]
+    mujoco.mj_forward(spec.compile(), data)
+    half = 0.03
+    box = spec.worldbody.add_body(name="load", pos=data.site("left_hand_back").xpos + [0, 0, half + 0.002])
+    box.add_freejoint()
+    box.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[half] * 3, mass=1.0,
+                 contype=robot.SCENE_COLLISION_BITS, conaffinity=robot.SCENE_COLLISION_BITS)
+    _, _, readings = _settle(spec, seconds=2.0, palm_load_n={"left": GRAVITY})
+    assert np.mean([r["left_collider"] for r in readings]) == pytest.approx(GRAVITY, rel=0.05)
+    assert np.mean([r["left"] for r in readings]) == 0.0
+    assert np.abs(np.mean([r["left_vec"] for r in readings], 0)).max() == 0.0
 
 
 @pytest.mark.parametrize("force_n", [5.0, 15.0])
