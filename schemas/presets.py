@@ -96,7 +96,7 @@ PRESETS: dict[str, Preset] = {
     "smoke": Preset(name="smoke", to_generation=_to(  # the shortest references (one double stroke, 2 s holds)
         WipeGrid(forces_n=(5.0, 15.0), duration_s=5.2),
         ShelfPushGrid(forces_n=(5.0, 15.0), duration_s=6.2),
-        BoxPickupGrid(forces_n=(7.0, 15.0), masses_kg=(1.0,), duration_s=5.6),
+        BoxPickupGrid(forces_n=(5.0, 15.0), masses_kg=(0.5,), duration_s=5.6),  # 1 kg needs 6.3 N (grip margin)
     ), fct_training=PPOSettings(num_envs=4, iterations=2, num_steps_per_env=8, hidden_dims=(32, 32),
                                 num_learning_epochs=1, num_mini_batches=1, imitation_rounds=1, imitation_steps=20,
                                 init_noise_std=_FINE_TUNE_STD),

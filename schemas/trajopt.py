@@ -37,6 +37,9 @@ class TrajOptConfig(BaseModel):
     grip_margin: float = Field(1.2, ge=1.0, le=3.0, description=(
         "a carried box's grip must hold this multiple of the force that accelerates the box and bears its weight"))
     foot_friction: float = Field(0.6, gt=0, le=2, description="friction coefficient assumed at the feet")
+    min_foot_normal_force_n: float = Field(20.0, ge=0, le=150, description=(
+        "the least normal force each foot keeps (the wrench cone's floor): at 0 the 15 s wipes unloaded a foot at "
+        "single knots and the last ones, at the cone's edge (4 of the local grid's 24 judged slipping)"))
     contact_gains: tuple[float, float] = Field(
         (200.0, 28.0), description=(
             "Baumgarte gains (Kp, Kd) holding a hand face on its surface (about critically damped; at 100, 20 the "

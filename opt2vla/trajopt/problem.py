@@ -177,7 +177,8 @@ class ProblemBuilder:
         for side, contact in phase.contacts.items():
             self._add_contact_force_costs(r, costs, side, contact, contact.force_at(t, phase.hand_paths[side]))
         for side, frame in r.foot_frames.items():
-            cone = crocoddyl.WrenchCone(np.eye(3), self.config.foot_friction, np.array(FOOT_HALF_SIZE_M) * 2, 4)
+            cone = crocoddyl.WrenchCone(np.eye(3), self.config.foot_friction, np.array(FOOT_HALF_SIZE_M) * 2, 4, True,
+                                        self.config.min_foot_normal_force_n)
             costs.addCost(f"{side}_foot_wrench_cone", crocoddyl.CostModelResidual(
                 r.state, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(cone.lb, cone.ub)),
                 crocoddyl.ResidualModelContactWrenchCone(r.state, frame, cone, nu)), w.friction_cone)
