@@ -107,14 +107,16 @@ PRESETS: dict[str, Preset] = {
     "local": Preset(name="local", to_generation=_to(
         WipeGrid(forces_n=_LOCAL_FORCES, table_heights_m=(0.66, 0.67, 0.68)),
         ShelfPushGrid(forces_n=_LOCAL_FORCES, box_offsets_m=((0.0, 0.0), (0.03, 0.0), (0.0, 0.03), (-0.02, -0.02))),
-        BoxPickupGrid(forces_n=(3.5, *_LOCAL_FORCES[1:]), box_offsets_m=((0.0, 0.0), (0.02, 0.02))),
+        # pickup from the lightest grips the pads carry with the TO's margin: 0.5 kg from 3.2 N, 1 kg from 6.3 N (a
+        # gentle reference, < 7 N), 2 kg from 12.4 N
+        BoxPickupGrid(forces_n=(3.5, 5.0, 6.5, *_LOCAL_FORCES[2:]), box_offsets_m=((0.0, 0.0), (0.02, 0.02))),
     ), fct_training=PPOSettings(num_envs=64, iterations=0, imitation_rounds=3),
         rollouts=RolloutConfig(episodes=12, episodes_per_shard=6, simulations_per_batch=6, recorder="teacher"),
         release=ReleaseConfig(name="g1-force-local"), vla=VlaTrainingConfig(steps=_LOCAL_VLA_STEPS)),
     "bench": Preset(name="bench", to_generation=_to(
         WipeGrid(forces_n=_BENCH_FORCES, table_heights_m=(0.66, 0.67, 0.68), stroke_angles_deg=(-20.0, 0.0, 20.0)),
         ShelfPushGrid(forces_n=_BENCH_FORCES, box_offsets_m=_SHELF_POSITIONS),
-        BoxPickupGrid(forces_n=(3.5, *_BENCH_FORCES[4:]),
+        BoxPickupGrid(forces_n=(3.5, 5.0, 6.5, *_BENCH_FORCES[6:]),
                       box_offsets_m=((0.0, 0.0), (0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02))),
     ), fct_training=_BENCH_TRAINING, fct_training_by_skill={"shelf_push": _BENCH_SHELF_TRAINING},
         rollouts=RolloutConfig(episodes=_BENCH_EPISODES, episodes_per_shard=5, simulations_per_batch=5,
