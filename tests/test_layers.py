@@ -9,7 +9,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 LAYERS: list[set[str]] = [
     {"schemas"},
-    {"opt2vla", "opt2vla._gl", "opt2vla.geometry", "opt2vla.progress", "opt2vla.provenance", "opt2vla.robot"},
+    {"opt2vla", "opt2vla._gl", "opt2vla.friction", "opt2vla.geometry", "opt2vla.progress", "opt2vla.provenance",
+     "opt2vla.robot"},
     {"opt2vla.skills"},
     {"opt2vla.sim"},
     {"opt2vla.trajopt", "opt2vla.control", "opt2vla.dataset"},
