@@ -30,7 +30,8 @@ from schemas.skills import BoxPickupParams, ShelfPushParams, WipeParams
 from schemas.trajopt import TrajOptConfig
 from tests.cases import short_s
 
-CASES = {"wipe": Case("wipe", WipeParams(), 10.0, duration_s=short_s("wipe")),
+CASES = {"wipe": Case("wipe", WipeParams(), 10.0, duration_s=7.2),  # two double strokes (one is short of 5 cm
+         # after the unscored first 1.8 s at some frictions)
          "shelf_push": Case("shelf_push", ShelfPushParams(), 10.0, duration_s=short_s("shelf_push")),
          "box_pickup": Case("box_pickup", BoxPickupParams(box_mass_kg=1.0), 10.0, duration_s=short_s("box_pickup"))}
 
