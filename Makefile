@@ -14,11 +14,14 @@ export HF_HUB_OFFLINE := 1
 
 install: $(STAMP)
 
-$(STAMP): pyproject.toml requirements.lock deploy/install-system-deps.sh
+# The planner's LeRobot plugin (plugins/lerobot_policy_opt2vla) is installed without dependencies: they are the
+# project's own, installed by the line before it.
+$(STAMP): pyproject.toml requirements.lock deploy/install-system-deps.sh plugins/lerobot_policy_opt2vla/pyproject.toml
 	bash deploy/install-system-deps.sh
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -c requirements.lock -e '.[test]'
+	$(PY) -m pip install -q --no-deps -e plugins/lerobot_policy_opt2vla
 	touch $(STAMP)
 
 test: $(STAMP)
@@ -45,7 +48,7 @@ bench-results: $(STAMP)
 	$(VENV)/bin/opt2vla eval forces --preset bench --store $(STORE) --out results
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check opt2vla schemas storage tasks flows tests
+	$(VENV)/bin/ruff check opt2vla schemas storage tasks flows tests plugins
 
 clean:
 	rm -rf .factory .pytest_cache

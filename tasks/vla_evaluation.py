@@ -45,7 +45,7 @@ from tasks.vla import TRAINING_STAGE, trained_variant
 
 def _planners(preset_name: str, store_url: str, release: dict, variants: list[str], tmp: Path) -> tuple[dict, dict]:
     """The trained policies of ``variants`` (loaded with LeRobot's ``from_pretrained``) and their digests."""
-    from opt2vla.vla.policy import Opt2VlaPolicy
+    from opt2vla.vla.modeling_opt2vla import Opt2VlaPolicy
 
     planners, digests = {}, {}
     for variant in variants:

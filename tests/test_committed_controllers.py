@@ -12,7 +12,7 @@ import torch
 
 from opt2vla.control.observations import N_JOINTS, group_dims
 from opt2vla.vla.encoders import TEXT_DIM, VISION_DIM
-from opt2vla.vla.policy import Opt2VlaPolicy
+from opt2vla.vla.modeling_opt2vla import Opt2VlaPolicy
 from opt2vla.vla.samples import STATE_KEY, TEXT_TOKENS_KEY, VISION_TOKENS_KEY
 from schemas.control import Variant
 from schemas.vla import CHUNK

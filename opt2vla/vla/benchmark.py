@@ -19,7 +19,7 @@ import torch
 
 from opt2vla.vla.encoders import TextEncoder, VisionEncoder
 from opt2vla.vla.features import ReleaseFeatures, episode_frames
-from opt2vla.vla.policy import Opt2VlaPolicy
+from opt2vla.vla.modeling_opt2vla import Opt2VlaPolicy
 from opt2vla.vla.samples import (
     ACTION_KEY,
     STATE_KEY,
@@ -41,7 +41,7 @@ def bench_latency(table: ReleaseTable, config: VlaTrainingConfig, variant: str =
                   threads: int = 2) -> dict:
     torch.set_num_threads(threads)
     torch.manual_seed(0)
-    policy = Opt2VlaPolicy(policy_config(variant, table, config), stats=table.stats).eval()
+    policy = Opt2VlaPolicy(policy_config(variant, table, config), dataset_stats=table.stats).eval()
     rng = np.random.default_rng(0)
     state = torch.from_numpy(table.state[rng.integers(0, len(table.state), 1)])[:, None].expand(-1, 10, -1)
     times = []
@@ -118,7 +118,7 @@ def bench_training(root, table: ReleaseTable, features: ReleaseFeatures, config:
     ran on before it set its threads: ``threads_ratio``)."""
     torch.set_num_threads(config.torch_threads)
     torch.manual_seed(0)
-    policy = Opt2VlaPolicy(policy_config(variant, table, config), stats=table.stats).train()
+    policy = Opt2VlaPolicy(policy_config(variant, table, config), dataset_stats=table.stats).train()
     optimizer = policy.config.get_optimizer_preset().build(policy.get_optim_params())
     rng = np.random.default_rng(0)
     row_batches = [rng.integers(0, len(table.state), config.batch_size) for _ in range(steps + 1)]

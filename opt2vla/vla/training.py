@@ -23,8 +23,9 @@ import torch  # noqa: E402
 
 from opt2vla import progress  # noqa: E402
 from opt2vla.skills.success import CONTACT_THRESHOLD_N, evaluated_hands  # noqa: E402
+from opt2vla.vla.configuration_opt2vla import Opt2VlaConfig  # noqa: E402
 from opt2vla.vla.features import ReleaseFeatures  # noqa: E402
-from opt2vla.vla.policy import Opt2VlaConfig, Opt2VlaPolicy  # noqa: E402
+from opt2vla.vla.modeling_opt2vla import Opt2VlaPolicy  # noqa: E402
 from opt2vla.vla.samples import ReleaseTable, make_batch, split_episodes  # noqa: E402
 from schemas.dataset import in_prompt_band  # noqa: E402
 from schemas.vla import VlaTrainingConfig, variant_spec  # noqa: E402
@@ -142,7 +143,7 @@ def train_variant(table: ReleaseTable, features: ReleaseFeatures, variant: str, 
     train_episodes, val_episodes = split_episodes(table, config.validation_fraction, config.seed)
     train_rows, val_rows = _rows_of(table, train_episodes), _rows_of(table, val_episodes)
     val_subset = val_rows[rng.permutation(len(val_rows))[:4 * VALIDATION_BATCH]] if len(val_rows) else val_rows
-    policy = Opt2VlaPolicy(policy_config(variant, table, config), stats=table.stats)
+    policy = Opt2VlaPolicy(policy_config(variant, table, config), dataset_stats=table.stats)
     policy.train()
     optimizer = policy.config.get_optimizer_preset().build(policy.get_optim_params())
     curves: dict[str, list[float]] = {"step": [], "flow_loss": [], "aux_loss": [], "validation_step": [],

@@ -19,7 +19,7 @@ import torch
 
 from opt2vla.control.rollout import policy_actor
 from opt2vla.evaluation.scenes import SCENES_PER_SKILL, scene_set
-from opt2vla.vla.policy import Opt2VlaPolicy
+from opt2vla.vla.modeling_opt2vla import Opt2VlaPolicy
 from schemas.presets import get_preset
 from tasks.to_generation import existing_library, load_library
 from tasks.vla_evaluation import _score_batch  # the evaluation's own batch scoring, so the rows are scored alike

@@ -22,7 +22,7 @@ import torch
 
 from opt2vla.skills.success import CONTACT_THRESHOLD_N
 from opt2vla.vla.features import load_features
-from opt2vla.vla.policy import Opt2VlaPolicy
+from opt2vla.vla.modeling_opt2vla import Opt2VlaPolicy
 from opt2vla.vla.samples import STATE_KEY, VISION_TOKENS_KEY, load_release_table, make_batch, split_episodes
 from opt2vla.vla.training import FORCE_DIMS
 from schemas.dataset import DATASET_FPS

@@ -24,7 +24,8 @@ from opt2vla.evaluation.protocol import score_episode
 from opt2vla.evaluation.score import palm_error_series, palm_force_series
 from opt2vla.sim.batched import CONTROL_DT_S
 from opt2vla.trajopt.library import Case, solve_group, tables
-from opt2vla.vla.policy import Opt2VlaConfig, Opt2VlaPolicy
+from opt2vla.vla.configuration_opt2vla import Opt2VlaConfig
+from opt2vla.vla.modeling_opt2vla import Opt2VlaPolicy
 from schemas.control import Variant
 from schemas.skills import BoxPickupParams, ShelfPushParams, WipeParams
 from schemas.trajopt import TrajOptConfig

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from opt2vla.vla.policy import Opt2VlaPolicy
+from opt2vla.vla.modeling_opt2vla import Opt2VlaPolicy
 from storage import fetch_artifact, list_artifacts, open_store, write_artifact
 from storage.releases import RELEASE_STAGE, publish_release
 from tests.vla.conftest import write_release

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from opt2vla.vla.policy import STATE_DIM, Opt2VlaConfig, Opt2VlaPolicy, StateAndTorqueEncoder
+from opt2vla.vla.configuration_opt2vla import STATE_DIM, Opt2VlaConfig
+from opt2vla.vla.modeling_opt2vla import Opt2VlaPolicy, StateAndTorqueEncoder
 from opt2vla.vla.samples import STATE_KEY, TEXT_TOKENS_KEY, VISION_TOKENS_KEY, make_batch
 from opt2vla.vla.training import policy_config, train_variant
 from schemas.dataset import CAMERA_KEY
@@ -89,7 +90,8 @@ def test_history_repeats_the_first_observation_at_an_episode_start(smoke_table, 
 
 
 def test_save_and_load_predict_the_same_chunk(tmp_path, smoke_table, smoke_features) -> None:
-    policy = Opt2VlaPolicy(policy_config("C7", smoke_table, VlaTrainingConfig(model=SMALL)), stats=smoke_table.stats)
+    config = policy_config("C7", smoke_table, VlaTrainingConfig(model=SMALL))
+    policy = Opt2VlaPolicy(config, dataset_stats=smoke_table.stats)
     policy.save_pretrained(tmp_path / "policy")
     loaded = Opt2VlaPolicy.from_pretrained(tmp_path / "policy")
     batch = make_batch(smoke_table, smoke_features, np.arange(3), policy.spec)

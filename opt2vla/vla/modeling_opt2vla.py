@@ -31,94 +31,20 @@ installed wheels); C8's trained encoders are.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
 from unittest import mock
 
 import numpy as np
 import torch
-from lerobot.configs.policies import PreTrainedConfig
-from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
-from lerobot.optim.optimizers import AdamWConfig
 from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import nn
 
+from opt2vla.vla.configuration_opt2vla import ACTION_DIM, POLICY_TYPE, STATE_DIM, Opt2VlaConfig
 from opt2vla.vla.encoders import TEXT_DIM, VISION_DIM, TextEncoder, VisionEncoder
-from opt2vla.vla.samples import ACTION_KEY, STATE_KEY, TEXT_TOKENS_KEY, VISION_TOKENS_KEY, history_deltas
+from opt2vla.vla.samples import ACTION_KEY, STATE_KEY, TEXT_TOKENS_KEY, VISION_TOKENS_KEY
 from schemas.dataset import CAMERA_KEY
-from schemas.vla import AUX_LOSS_WEIGHT, CHUNK, TorqueInput, variant_spec
+from schemas.vla import AUX_LOSS_WEIGHT, CHUNK, TorqueInput
 
-POLICY_TYPE = "opt2vla_vla"
-ACTION_DIM = 14
-STATE_DIM = 78
 STD_FLOOR = 1e-3
-
-
-@PreTrainedConfig.register_subclass(POLICY_TYPE)
-@dataclass
-class Opt2VlaConfig(PreTrainedConfig):
-    """A variant of Table II (``variant``) and the sizes of its trainable parts (see ``schemas.vla``)."""
-
-    variant: str = "C7"
-    torque_columns: list[int] = field(default_factory=lambda: list(range(64, 78)))
-    width: int = 256
-    heads: int = 4
-    dit_layers: int = 4
-    backbone_attention_layers: int = 1
-    inference_steps: int = 4
-    future_tokens: int = 4
-    image_size: list[int] = field(default_factory=lambda: [128, 160])
-    vision_grid: list[int] = field(default_factory=lambda: [2, 2])
-    text_tokens: int = 16
-    learning_rate: float = 3e-4
-    weight_decay: float = 1e-5
-    normalization_mapping: dict[str, NormalizationMode] = field(default_factory=lambda: {
-        "STATE": NormalizationMode.MEAN_STD, "ACTION": NormalizationMode.MEAN_STD})
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self.spec = variant_spec(self.variant)
-        if self.width % self.heads:
-            raise ValueError(f"width {self.width} is not a multiple of heads {self.heads}")
-        if not self.input_features:
-            self.input_features = {STATE_KEY: PolicyFeature(FeatureType.STATE, (STATE_DIM,)),
-                                   CAMERA_KEY: PolicyFeature(FeatureType.VISUAL, (3, 240, 320))}
-        if not self.output_features:
-            self.output_features = {ACTION_KEY: PolicyFeature(FeatureType.ACTION, (ACTION_DIM,))}
-
-    @property
-    def observation_delta_indices(self) -> list[int]:
-        return history_deltas(self.spec.history).tolist()
-
-    @property
-    def action_delta_indices(self) -> list[int]:
-        return list(range(CHUNK))
-
-    @property
-    def reward_delta_indices(self) -> None:
-        return None
-
-    def get_optimizer_preset(self) -> AdamWConfig:
-        return AdamWConfig(lr=self.learning_rate, weight_decay=self.weight_decay)
-
-    def get_scheduler_preset(self) -> None:
-        return None
-
-    def validate_features(self) -> None:
-        if STATE_KEY not in self.input_features:
-            raise ValueError(f"the planner needs {STATE_KEY!r} among the input features")
-
-    @property
-    def kinematic_columns(self) -> list[int]:
-        return [i for i in range(STATE_DIM) if i not in set(self.torque_columns)]
-
-    def state_widths(self) -> tuple[int, int]:
-        """(width of the vector GR00T's state encoder reads, width of the torque token's input; 0 without one)."""
-        spec, n_kin, n_tau = self.spec, STATE_DIM - len(self.torque_columns), len(self.torque_columns)
-        if spec.torque == TorqueInput.NONE:
-            return n_kin * spec.history, 0
-        if spec.torque == TorqueInput.STATE:
-            return STATE_DIM * spec.history, 0
-        return n_kin * spec.history, n_tau * spec.history
 
 
 class StateAndTorqueEncoder(nn.Module):
@@ -186,7 +112,11 @@ class Opt2VlaPolicy(PreTrainedPolicy):
     config_class = Opt2VlaConfig
     name = POLICY_TYPE
 
-    def __init__(self, config: Opt2VlaConfig, stats: dict[str, dict[str, np.ndarray]] | None = None):
+    def __init__(self, config: Opt2VlaConfig, dataset_stats: dict[str, dict[str, np.ndarray]] | None = None,
+                 dataset_meta: object | None = None):
+        """``dataset_stats``: mean and std of the state and the action (a release's ``meta/stats.json``), the
+        normalization buffers. ``dataset_meta`` is accepted because LeRobot's ``make_policy`` passes it; the planner
+        reads nothing else of it."""
         super().__init__(config)
         self.config = config
         self.spec = config.spec
@@ -198,8 +128,9 @@ class Opt2VlaPolicy(PreTrainedPolicy):
         self._dit_output: torch.Tensor | None = None
         self.head.model.register_forward_hook(self._keep_dit_output)
         for key, dim in ((STATE_KEY, STATE_DIM), (ACTION_KEY, ACTION_DIM)):
-            mean = torch.zeros(dim) if stats is None else torch.as_tensor(stats[key]["mean"], dtype=torch.float32)
-            std = torch.ones(dim) if stats is None else torch.as_tensor(stats[key]["std"], dtype=torch.float32)
+            stats = None if dataset_stats is None else dataset_stats[key]
+            mean = torch.zeros(dim) if stats is None else torch.as_tensor(stats["mean"], dtype=torch.float32)
+            std = torch.ones(dim) if stats is None else torch.as_tensor(stats["std"], dtype=torch.float32)
             self.register_buffer(f"{key.replace('.', '_')}_mean", mean.reshape(dim))
             self.register_buffer(f"{key.replace('.', '_')}_std", std.reshape(dim).clamp_min(STD_FLOOR))
         self._encoders: dict[str, nn.Module] = {}
@@ -276,10 +207,26 @@ class Opt2VlaPolicy(PreTrainedPolicy):
     def reset(self) -> None:
         self._queue.clear()
 
+    def split_loader_batch(self, batch: dict) -> dict:
+        """A batch as LeRobot's loader gives it (``lerobot-train``: every observation feature at
+        ``config.observation_delta_indices``, i.e. the history then the next ``CHUNK`` frames) -> the history, the
+        current image and the future arm torques this policy trains on. Other batches are returned as they are."""
+        n = self.spec.history
+        state = batch[STATE_KEY]
+        if "future_torque" in batch or state.shape[1] != n + CHUNK:
+            return batch
+        out = {**batch, STATE_KEY: state[:, :n], "future_torque": state[:, n:, self.config.torque_columns],
+               "future_torque_is_pad": batch[f"{STATE_KEY}_is_pad"][:, n:]}
+        if CAMERA_KEY in batch and batch[CAMERA_KEY].ndim == 5:
+            out[CAMERA_KEY] = batch[CAMERA_KEY][:, n - 1]
+        return out
+
     def forward(self, batch: dict) -> tuple[torch.Tensor, dict]:
-        """Flow-matching loss (+ 0.1 x future-torque loss for the aux variants) on one batch."""
+        """Flow-matching loss (+ 0.1 x future-torque loss for the aux variants) on one batch (the factory's
+        :func:`opt2vla.vla.samples.make_batch`, or LeRobot's loader's, see :meth:`split_loader_batch`)."""
         from transformers.feature_extraction_utils import BatchFeature
 
+        batch = self.split_loader_batch(batch)
         backbone, action_input = self._inputs(batch)
         action = self._normalize(batch[ACTION_KEY].float(), ACTION_KEY)
         mask = (~batch["action_is_pad"])[..., None].expand_as(action).float()
