@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -136,7 +137,10 @@ def test_the_controllers_stage_trains_only_fct_unless_asked():
 
 def test_help_shows_placeholders_not_python_types():
     text = run("eval", "vla", "--help").stdout
-    assert "<str>" not in text and "<list[str]>" not in text and "PATH" in text and "TEXT..." in text
+    assert "PATH" in text and "TEXT..." in text
+    for args in (("eval", "vla"), ("stage", "to"), ("dataset",), ()):
+        shown = run(*args, "--help").stdout
+        assert "--help" in shown and re.search(r"<\w[^>]*>", shown) is None, args  # no <bool>, <str>, <list[str]>
 
 
 def test_flow_parameters_refuse_an_unknown_preset_or_skill_before_a_run():

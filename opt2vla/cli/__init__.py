@@ -34,6 +34,15 @@ def _plain_placeholders(command: typer.core.TyperGroup | typer.core.TyperCommand
             label = label.removeprefix("list[").removesuffix("]")
             label = "" if param.is_flag else PLACEHOLDERS.get(label, f"[{label}]" if "|" in label else label.upper())
             param.metavar = label + ("..." if many and label else "")
+    original_help_option = command.get_help_option
+
+    def help_option_as_flag(ctx: typer.Context):  # click builds ``--help`` on first use, typer then shows <bool>
+        option = original_help_option(ctx)
+        if option is not None:
+            option.metavar = ""
+        return option
+
+    command.get_help_option = help_option_as_flag
     for sub in getattr(command, "commands", {}).values():
         _plain_placeholders(sub)
 
