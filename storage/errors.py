@@ -32,6 +32,10 @@ class EndpointUnreachableError(S3Error):
     """The S3 endpoint did not answer (connection refused, DNS failure, timeout)."""
 
 
+class NotAnS3EndpointError(S3Error):
+    """The endpoint answers HTTP, but not as an S3 server does (no ``x-amz-*`` header, no XML error)."""
+
+
 class ArtifactError(StorageError):
     """An artifact that cannot be written, found or trusted."""
 

@@ -27,6 +27,7 @@ from storage.errors import (
     CredentialsError,
     EndpointUnreachableError,
     InvalidKeyError,
+    NotAnS3EndpointError,
     ObjectNotFoundError,
     S3Error,
     StorageError,
@@ -290,6 +291,10 @@ class S3Store(ObjectStore):
         if isinstance(cause, bexc.ClientError):
             error = cause.response.get("Error", {})
             code = str(error.get("Code", ""))
+            if code.isdigit() and not _speaks_s3(cause.response):
+                return NotAnS3EndpointError(
+                    f"{self._endpoint} answered HTTP {code} without any S3 response header (x-amz-*) or XML error: "
+                    "is it an S3 server? (check --s3-endpoint-url / AWS_ENDPOINT_URL_S3 / AWS_ENDPOINT_URL)")
             if code == "NoSuchBucket" or (key is None and code in _NOT_FOUND):
                 return BucketNotFoundError(f"S3 bucket '{self._bucket}' does not exist at {self._endpoint}")
             if code in _NOT_FOUND:
@@ -321,6 +326,13 @@ class S3Store(ObjectStore):
         if self._secret and len(self._secret) >= 4:
             text = text.replace(self._secret, "***")
         return text
+
+
+def _speaks_s3(response: dict) -> bool:
+    """Whether an error answer came from an S3 server: S3 servers (AWS, MinIO, SeaweedFS, Ceph) send an
+    ``x-amz-request-id`` (or other ``x-amz-*``) header and XML errors; a plain web server sends neither."""
+    headers = {k.lower(): str(v) for k, v in response.get("ResponseMetadata", {}).get("HTTPHeaders", {}).items()}
+    return any(k.startswith("x-amz-") for k in headers) or "xml" in headers.get("content-type", "")
 
 
 def _boto_cause(exc: BaseException) -> BaseException:

@@ -1,14 +1,22 @@
-"""S3 failures against the real SeaweedFS: each becomes one clear `StorageError` line, never showing the secret."""
+"""S3 failures against the real SeaweedFS (and a plain web server): each becomes one clear `StorageError` line,
+never showing the secret."""
 
 import socket
 import threading
 import time
 from collections.abc import Iterator
+from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import pytest
 
-from storage.errors import BucketNotFoundError, CredentialsError, EndpointUnreachableError, StorageError
+from storage.errors import (
+    BucketNotFoundError,
+    CredentialsError,
+    EndpointUnreachableError,
+    NotAnS3EndpointError,
+    StorageError,
+)
 from storage.s3 import S3Store
 from tests.storage.seaweed import S3Server, free_port
 
@@ -76,6 +84,31 @@ def test_unreachable_endpoint_fails_fast(tmp_path: Path) -> None:
         assert time.monotonic() - started < 5.0
         message = _assert_one_line(info.value, not_containing=WRONG_SECRET)
         assert message.startswith(f"cannot reach S3 endpoint {endpoint}")
+
+
+def test_a_web_server_that_is_not_s3_is_named_so(tmp_path: Path) -> None:
+    """A plain HTTP server answers 404 / 501 without S3's headers: that is said, not "bucket does not exist"."""
+    (tmp_path / "site").mkdir()
+
+    class Quiet(SimpleHTTPRequestHandler):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, directory=str(tmp_path / "site"), **kwargs)
+
+        def log_message(self, *args) -> None:
+            pass
+
+    server = ThreadingHTTPServer(("127.0.0.1", 0), Quiet)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    endpoint = f"http://127.0.0.1:{server.server_address[1]}"
+    try:
+        store = S3Store("bucket", "p", endpoint, "key", WRONG_SECRET, "us-east-1", max_attempts=1)
+        for request in _every_request(store, tmp_path):
+            with pytest.raises(NotAnS3EndpointError) as info:
+                request()
+            message = _assert_one_line(info.value, not_containing=WRONG_SECRET)
+            assert message.startswith(f"{endpoint} answered HTTP ") and "is it an S3 server?" in message
+    finally:
+        server.shutdown()
 
 
 def test_check_passes_on_a_good_store(s3_server: S3Server) -> None:
