@@ -13,6 +13,7 @@ from flows.vla_training import VlaTrainingParams, vla_training
 from opt2vla import progress
 from schemas.presets import get_preset
 from schemas.skills import SKILLS
+from storage import open_store
 from tasks.release import release_markdown
 from tasks.to_generation import existing_library
 
@@ -41,6 +42,6 @@ def factory(params: FactoryParams = DEFAULT_FACTORY_PARAMS) -> dict:
     if params.vla:
         vla_training(VlaTrainingParams(preset=params.preset, release=f"{record['name']}@{record['version']}",
                                        store=params.store))
-    create_markdown_artifact(release_markdown(record, params.store), key="factory-summary",
+    create_markdown_artifact(release_markdown(record, open_store(params.store)), key="factory-summary",
                              description="the release this run published (or found unchanged)")
     return record

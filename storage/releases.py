@@ -82,10 +82,12 @@ def publish_release(store: ObjectStore, name: str, version: str, digest: str, su
     return record
 
 
-def download_and_load(record: dict, store_url: str) -> tuple[str, str]:
-    """The command that downloads a published release and the line that loads it in LeRobot (``DIR``: the folder
-    it is pulled into), as the CLI and the Prefect UI show them."""
-    return (f"opt2vla dataset pull {record['name']}@{record['version']} --store {store_url} --to DIR",
+def download_and_load(record: dict, store: ObjectStore) -> tuple[str, str]:
+    """The command that downloads a published release (from an S3 store, with its endpoint) and the line that loads
+    it in LeRobot (``DIR``: the folder it is pulled into), as the CLI and the Prefect UI show them."""
+    endpoint = getattr(store, "endpoint_url", None)
+    where = f"--store {store.url}" + (f" --s3-endpoint-url {endpoint}" if endpoint else "")
+    return (f"opt2vla dataset pull {record['name']}@{record['version']} {where} --to DIR",
             f"LeRobotDataset('opt2vla/{record['name']}', root='DIR/lerobot')")
 
 

@@ -76,7 +76,7 @@ def build_release(config: ReleaseConfig, preset: str, seed: int, shards: dict[st
     record = publish_release(store, config.name, version or next_version(store, config.name), artifact.digest,
                              summary)
     record = record | {"change": change}
-    create_markdown_artifact(release_markdown(record, store_url),
+    create_markdown_artifact(release_markdown(record, store),
                              key=f"release-{config.name.replace('_', '-').replace('.', '-')}")
     return record
 
@@ -105,10 +105,10 @@ def release_headline(record: dict) -> str:
     return f"unchanged: {spec}" if change == "unchanged" else f"new: {spec} ({change})"
 
 
-def release_markdown(record: dict, store_url: str) -> str:
+def release_markdown(record: dict, store: ObjectStore) -> str:
     """A release's summary as the Prefect UI shows it: counts, yield per skill, and how to download and load it."""
     spec, summary = f"{record['name']}@{record['version']}", record["summary"]
-    download, load = download_and_load(record, store_url)
+    download, load = download_and_load(record, store)
     rows = "".join(f"| {skill} | {y:.0%} |\n" for skill, y in sorted(summary.get("yield", {}).items()))
     title = "Unchanged" if record.get("change", "unchanged") == "unchanged" else "Released"
     return (f"# {title} {spec}\n\n"

@@ -69,7 +69,7 @@ def _newtons(value: float | None) -> str:
     return "-" if value is None else f"{value:.2f} N"
 
 
-def info_lines(record: dict, sizes: dict[str, int], quality: dict, store_url: str) -> list[str]:
+def info_lines(record: dict, sizes: dict[str, int], quality: dict, store) -> list[str]:
     """`dataset info` for a person: what the release holds, what it cost, how to get it."""
     from storage.releases import download_and_load
 
@@ -85,7 +85,7 @@ def info_lines(record: dict, sizes: dict[str, int], quality: dict, store_url: st
                          f"  {_percent(b['fall_rate']):>6}   {_newtons(b['force_mae_n'])}")
         if q.get("exhausted_slots"):
             lines.append(f"  {skill}: {q['exhausted_slots']} slot(s) ran out of attempts")
-    download, load = download_and_load(record, store_url)
+    download, load = download_and_load(record, store)
     return [*lines, f"  pull: {download} (--format lerobot for LeRobot alone)", f"  load: {load}"]
 
 
@@ -111,7 +111,7 @@ def dataset_info(release: ReleaseArgument, store: StoreOption = DEFAULT_STORE,
     quality = parse_record(read_release_file(st, record, manifest, "meta/quality.json"),
                            f"meta/quality.json of {record['name']}@{record['version']}", ("skills",))
     if not as_json:
-        for line in info_lines(record, sizes, quality, st.url):
+        for line in info_lines(record, sizes, quality, st):
             stdout.print(line)
         return
     print(json.dumps({"release": f"{record['name']}@{record['version']}", "digest": record["digest"],

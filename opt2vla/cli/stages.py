@@ -57,11 +57,12 @@ def factory(
 
 
 def _print_release(record: dict, store: str) -> None:
+    from storage import open_store
     from storage.releases import download_and_load
     from tasks.release import release_headline, summary_line
 
     console.print(f"{release_headline(record)}, digest {record['digest'][:12]}: {summary_line(record['summary'])}")
-    download, load = download_and_load(record, store)
+    download, load = download_and_load(record, open_store(store))
     console.print(f"download: {download}\nload:     {load}")
 
 

@@ -9,6 +9,7 @@ from storage import write_artifact
 from storage.releases import (
     RELEASE_STAGE,
     ReleaseError,
+    download_and_load,
     list_releases,
     next_version,
     publish_release,
@@ -40,6 +41,16 @@ def test_versions_are_immutable_and_latest_moves(store):
     assert [(r["version"], r["latest"]) for r in list_releases(store)] == [("v1", False), ("v2", True)]
     with pytest.raises(ReleaseError, match=r"versions: v1, v2"):
         resolve_release(store, "g1-test@v9")
+
+
+def test_the_download_hint_names_the_store_and_an_s3_endpoint(store):
+    record = publish_release(store, "g1-test", "v1", _release_artifact(store, "a"), {"episodes": 1})
+    download, load = download_and_load(record, store)
+    endpoint = getattr(store, "endpoint_url", None)
+    expected = f"--store {store.url}" + (f" --s3-endpoint-url {endpoint}" if endpoint else "")
+    assert download == f"opt2vla dataset pull g1-test@v1 {expected} --to DIR"
+    assert ("--s3-endpoint-url" in download) == store.url.startswith("s3://")
+    assert load == "LeRobotDataset('opt2vla/g1-test', root='DIR/lerobot')"
 
 
 def test_the_next_version_follows_the_highest_number_not_the_count(store):
