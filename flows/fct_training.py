@@ -51,5 +51,5 @@ def fct_training(params: FctTrainingParams = DEFAULT_FCT_PARAMS) -> dict[str, Ar
                 ref = train_fct_controller(skill, variant, preset.fct_settings(skill), libraries[skill], params.store,
                                            preset.seed)
             controllers[key] = ref
-            progress.step(f"{key}: controller {ref.digest[:12]} {ref.summary}")
+            progress.step(f"{key}: controller {ref.digest[:12]}: {progress.summary_text(ref.summary)}")
     return controllers

@@ -50,5 +50,6 @@ def to_generation(params: ToGenerationParams = DEFAULT_TO_PARAMS) -> dict[str, A
                            what="trajectory groups solved")
         for skill, (config, futures) in pending.items():
             refs[skill] = publish_reference_library(config, [f.result() for f in futures], params.store, preset.seed)
-            progress.step(f"{skill}: published reference library {refs[skill].digest[:12]} {refs[skill].summary}")
+            progress.step(f"{skill}: published reference library {refs[skill].digest[:12]}: "
+                          f"{progress.summary_text(refs[skill].summary)}")
     return refs

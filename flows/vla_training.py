@@ -41,5 +41,5 @@ def vla_training(params: VlaTrainingParams = DEFAULT_VLA_PARAMS) -> dict[str, Ar
     refs = {"features": features}
     for variant in variants:
         refs[variant] = train_vla(variant, preset.vla, release, features, params.store)
-        progress.step(f"{variant}: {refs[variant].digest[:12]} {refs[variant].summary}")
+        progress.step(f"{variant}: {refs[variant].digest[:12]}: {progress.summary_text(refs[variant].summary)}")
     return refs

@@ -79,6 +79,30 @@ def track(items: Iterable[T], description: str, total: int | None = None) -> Ite
         counter.advance()
 
 
+UNITS = {"_n": " N", "_s": " s", "_cm": " cm", "_mb": " MB", "_nm": " N m"}
+PERCENT_WORDS = ("fraction", "rate", "agreement", "yield")
+
+
+def summary_text(summary: dict) -> str:
+    """An artifact's summary as words for a step line: ``max hand force error 0.00100 N, valid 32``: keys without
+    their unit suffix, the unit after the value, fractions as percent, floats to three significant digits."""
+    parts = []
+    for key, value in summary.items():
+        suffix = next((s for s in UNITS if key.endswith(s)), "")
+        name, unit = key.removesuffix(suffix).replace("_", " "), UNITS.get(suffix, "")
+        if isinstance(value, float) and any(word in key for word in PERCENT_WORDS) and 0 <= value <= 1:
+            parts.append(f"{name} {value:.0%}")
+        elif isinstance(value, float):
+            parts.append(f"{name} {value:.0f}{unit}" if abs(value) >= 100 else f"{name} {value:#.3g}{unit}")
+        elif isinstance(value, dict):
+            parts.append(f"{name} ({summary_text(value)})")
+        elif isinstance(value, list | tuple):
+            parts.append(f"{name} {' '.join(map(str, value))}")
+        else:
+            parts.append(f"{name} {value}{unit}")
+    return ", ".join(parts)
+
+
 def step(line: str) -> None:
     """One line for a finished step: printed (a flow's ``log_prints`` puts it in the run log, for the UI) and told to
     the listeners (the command line shows it on a console where Prefect's own log lines are off)."""

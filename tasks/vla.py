@@ -8,6 +8,7 @@ from pathlib import Path
 
 from prefect import task
 
+from opt2vla import progress
 from opt2vla.vla.features import decode_frames, load_features
 from opt2vla.vla.threads import torch_threads
 from schemas.artifacts import ArtifactRef
@@ -73,14 +74,17 @@ def compute_release_features(release: dict, model: VlaModelConfig, store_url: st
 def train_vla(variant: str, config: VlaTrainingConfig, release: dict, features: ArtifactRef,
               store_url: str) -> ArtifactRef:
     """One variant on the release's cached features; the artifact holds ``policy/`` (LeRobot's
-    ``save_pretrained``), the curves (JSON, PNG) and the offline metrics of the held-out episodes."""
-    from opt2vla.vla.samples import load_release_table
-    from opt2vla.vla.training import save_trained, train_variant
-
+    ``save_pretrained``), the curves (JSON, PNG) and the offline metrics of the held-out episodes. The store is asked
+    before the training code is imported (torch, LeRobot, transformers: seconds), so a cache hit answers at once."""
     artifact = training_artifact(variant, config, release, features)
     found = artifact.existing(store_url, announce=variant)
     if found is not None:
         return found
+    from opt2vla.vla.samples import load_release_table
+    from opt2vla.vla.training import save_trained, train_variant
+
+    progress.step(f"{TRAINING_STAGE}: training {variant} ({config.steps} steps, batch {config.batch_size}) on "
+                  f"{release['name']}@{release['version']}")
     store = open_store(store_url)
     with scratch_folder() as tmp:
         root = _pull(release, store_url, Path(tmp) / "release")

@@ -69,3 +69,14 @@ def test_a_console_that_is_not_a_terminal_prints_long_bars_as_plain_lines():
     with ConsoleProgress(Console(file=terminal, width=80, force_terminal=True), plain_every_s=0.0):
         progress.bar("drawn", "drawn work", 2).advance(2)
     assert quiet.getvalue().strip() == "" and "drawn work: " not in terminal.getvalue()
+
+
+def test_a_summary_reads_as_words_with_units_and_short_numbers():
+    from opt2vla.progress import summary_text
+
+    text = summary_text({"valid_fraction": 0.9090909, "max_hand_force_error_n": 0.0011877879, "median_solve_s": 1.99263,
+                         "p95_solve_s": 123.456, "skill": "wipe", "valid": 40, "episodes": [3, 7],
+                         "offline": {"ee_error_cm": 1.7612}})
+    assert text == ("valid fraction 91%, max hand force error 0.00119 N, median solve 1.99 s, p95 solve 123 s, "
+                    "skill wipe, valid 40, episodes 3 7, offline (ee error 1.76 cm)")
+    assert "{" not in text and "'" not in text

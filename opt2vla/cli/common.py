@@ -258,8 +258,11 @@ def checked_stage_inputs(
 
 
 def print_refs(refs: dict) -> None:
+    """Each artifact a stage returned, one line on stdout: name, digest, its summary in words."""
+    from opt2vla.progress import summary_text
+
     for name, ref in refs.items():
-        console.print(f"{name}: {ref.digest[:12]} {ref.summary}")
+        console.print(f"{name}: {ref.digest[:12]}: {summary_text(ref.summary)}")
 
 
 VariantsOption = Annotated[list[str] | None, typer.Option("--variant", help="MO, FC or FCT; default: all")]
