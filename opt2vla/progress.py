@@ -83,24 +83,30 @@ UNITS = {"_n": " N", "_s": " s", "_cm": " cm", "_mb": " MB", "_nm": " N m"}
 PERCENT_WORDS = ("fraction", "rate", "agreement", "yield")
 
 
-def summary_text(summary: dict) -> str:
-    """An artifact's summary as words for a step line: ``max hand force error 0.00100 N, valid 32``: keys without
-    their unit suffix, the unit after the value, fractions as percent, floats to three significant digits."""
-    parts = []
+def summary_items(summary: dict) -> list[tuple[str, str]]:
+    """An artifact's summary as (words, value) pairs: ``("max hand force error", "0.00100 N")``: keys without their
+    unit suffix, the unit after the value, fractions as percent, floats to three significant digits."""
+    items = []
     for key, value in summary.items():
         suffix = next((s for s in UNITS if key.endswith(s)), "")
         name, unit = key.removesuffix(suffix).replace("_", " "), UNITS.get(suffix, "")
         if isinstance(value, float) and any(word in key for word in PERCENT_WORDS) and 0 <= value <= 1:
-            parts.append(f"{name} {value:.0%}")
+            shown = f"{value:.0%}"
         elif isinstance(value, float):
-            parts.append(f"{name} {value:.0f}{unit}" if abs(value) >= 100 else f"{name} {value:#.3g}{unit}")
+            shown = f"{value:.0f}{unit}" if abs(value) >= 100 else f"{value:#.3g}{unit}"
         elif isinstance(value, dict):
-            parts.append(f"{name} ({summary_text(value)})")
+            shown = f"({summary_text(value)})"
         elif isinstance(value, list | tuple):
-            parts.append(f"{name} {' '.join(map(str, value))}")
+            shown = " ".join(map(str, value))
         else:
-            parts.append(f"{name} {value}{unit}")
-    return ", ".join(parts)
+            shown = f"{value}{unit}"
+        items.append((name, shown))
+    return items
+
+
+def summary_text(summary: dict) -> str:
+    """:func:`summary_items` on one line: ``max hand force error 0.00100 N, valid 32``."""
+    return ", ".join(f"{name} {shown}" for name, shown in summary_items(summary))
 
 
 def step(line: str) -> None:

@@ -1,5 +1,7 @@
 """Prefect tasks of the VLA stages: a release's frozen features (``vla_features``) and one planner variant trained
-on them (``vla_training``), each a content-addressed artifact."""
+on them (``vla_training``), each a content-addressed artifact. Torch and the planner's code are imported inside
+the tasks, after the store has been asked: a cache hit, and a module that only reads the artifacts' configs (the
+report), do not pay for them."""
 
 from __future__ import annotations
 
@@ -9,8 +11,6 @@ from pathlib import Path
 from prefect import task
 
 from opt2vla import progress
-from opt2vla.vla.features import decode_frames, load_features
-from opt2vla.vla.threads import torch_threads
 from schemas.artifacts import ArtifactRef
 from schemas.vla import VlaModelConfig, VlaTrainingConfig, variant_spec
 from storage import fetch_artifact, open_store
@@ -32,12 +32,13 @@ def features_artifact(release: dict, model: VlaModelConfig) -> StageArtifact:
     return StageArtifact(FEATURES_STAGE, _features_config(model), {"release": release["digest"]})
 
 
-def _training_config(variant: str, config: VlaTrainingConfig) -> dict:
+def training_config(variant: str, config: VlaTrainingConfig) -> dict:
+    """The config a variant's ``vla_training`` artifact is keyed on."""
     return {"variant": variant, **config.model_dump(mode="json", exclude={"variants"})}
 
 
 def training_artifact(variant: str, config: VlaTrainingConfig, release: dict, features: ArtifactRef) -> StageArtifact:
-    return StageArtifact(TRAINING_STAGE, _training_config(variant, config),
+    return StageArtifact(TRAINING_STAGE, training_config(variant, config),
                          {"release": release["digest"], FEATURES_STAGE: features.digest})
 
 
@@ -52,6 +53,7 @@ def compute_release_features(release: dict, model: VlaModelConfig, store_url: st
     """Every frame's vision tokens and every prompt's text tokens of a release (computed once, with ``threads``
     torch threads; a cache hit when the release and the feature settings are unchanged)."""
     from opt2vla.vla.features import compute_features
+    from opt2vla.vla.threads import torch_threads
 
     artifact = features_artifact(release, model)
     found = artifact.existing(store_url, announce=f"{release['name']}@{release['version']}")
@@ -80,7 +82,9 @@ def train_vla(variant: str, config: VlaTrainingConfig, release: dict, features: 
     found = artifact.existing(store_url, announce=variant)
     if found is not None:
         return found
+    from opt2vla.vla.features import decode_frames, load_features
     from opt2vla.vla.samples import load_release_table
+    from opt2vla.vla.threads import torch_threads
     from opt2vla.vla.training import save_trained, train_variant
 
     progress.step(f"{TRAINING_STAGE}: training {variant} ({config.steps} steps, batch {config.batch_size}) on "

@@ -21,8 +21,10 @@ def report(
     store: StoreOption = DEFAULT_STORE,
     s3_endpoint_url: EndpointOption = None,
 ) -> None:
-    """Write OUT/index.html: the TO libraries, controllers, release cards and VLA planners in the store, each with
-    the code version, seed, settings and upstream digests that made it, then the evaluation folders' tables."""
+    """Write OUT/index.html: an overview (the latest releases in numbers, a chest-camera frame per skill), then the
+    TO libraries, controllers, release cards and VLA planners in the store, each labelled with its preset and with
+    the code version, seed, settings and upstream digests that made it, then the evaluation folders' tables (flagged
+    when they name artifacts the store lacks), then the licences."""
     from opt2vla.report import write_report
 
     for folder in results or []:
