@@ -14,7 +14,8 @@ deployments:
     entrypoint: flows/factory.py:factory
     description: The whole chain on one preset, cached stage by stage; scheduled rebuilds.
     parameters:
-      params: {preset: local, store: .factory/store}
+      preset: local
+      store: .factory/store
     schedules:
       - cron: "0 3 * * 1"  # Mondays 03:00; remove or set `active: false` to turn rebuilds off
         timezone: UTC
@@ -25,40 +26,46 @@ deployments:
     entrypoint: flows/to_generation.py:to_generation
     description: Whole-body TO reference libraries per skill.
     parameters:
-      params: {preset: local, skills: [wipe, shelf_push, box_pickup], store: .factory/store}
+      preset: local
+      store: .factory/store
     work_pool: {name: factory}
 
   - name: fct_training
     entrypoint: flows/fct_training.py:fct_training
     description: Force-conditioned PPO controllers (MO / FC / FCT) per skill.
     parameters:
-      params: {preset: local, skills: [wipe, shelf_push, box_pickup], variants: [FCT], store: .factory/store}
+      preset: local
+      store: .factory/store
     work_pool: {name: factory}
 
   - name: rollouts
     entrypoint: flows/rollouts.py:rollouts
     description: Rollout shards recorded by the FCT controllers (camera, proprioception, forces, MCAP).
     parameters:
-      params: {preset: local, skills: [wipe, shelf_push, box_pickup], store: .factory/store}
+      preset: local
+      store: .factory/store
     work_pool: {name: factory}
 
   - name: release
     entrypoint: flows/release.py:release
     description: "The versioned dataset release: LeRobot v3.0, GR00T v2.1, MCAP, card."
     parameters:
-      params: {preset: local, skills: [wipe, shelf_push, box_pickup], store: .factory/store, version: null}
+      preset: local
+      store: .factory/store
     work_pool: {name: factory}
 
   - name: vla_training
     entrypoint: flows/vla_training.py:vla_training
     description: The VLA planner variants (C0-C8) fine-tuned on a release (frozen features cached).
     parameters:
-      params: {preset: local, release: null, variants: null, store: .factory/store}
+      preset: local
+      store: .factory/store
     work_pool: {name: factory}
 
   - name: vla_evaluation
     entrypoint: flows/vla_evaluation.py:vla_evaluation
     description: Closed-loop VLA + FCT evaluation with the paper's protocol (Tables II-IV, oracles).
     parameters:
-      params: {preset: local, release: null, variants: null, scenes: 10, out: .runs/vla, store: .factory/store}
+      preset: local
+      store: .factory/store
     work_pool: {name: factory}

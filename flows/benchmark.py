@@ -11,9 +11,9 @@ from prefect import flow
 from prefect.futures import wait
 
 from flows.dask_loopback import loopback_cluster
-from flows.fct_training import FctTrainingParams, fct_training
+from flows.fct_training import fct_training
 from flows.params import task_runner
-from flows.to_generation import ToGenerationParams, to_generation
+from flows.to_generation import to_generation
 from opt2vla.rollouts.plan import plan_episodes, shards_of
 from schemas.artifacts import ArtifactRef
 from schemas.control import Variant
@@ -31,9 +31,8 @@ PRESET = "smoke"
 def record_shards(skill: str, n_shards: int, store: str, cluster: str | None) -> list[ArtifactRef]:
     """``n_shards`` one-episode shards of the smoke preset's ``skill`` on ``cluster`` (None: the local pool)."""
     preset = get_preset(PRESET)
-    library = to_generation(ToGenerationParams(preset=PRESET, skills=[skill], store=store))[skill]
-    controller = fct_training(FctTrainingParams(preset=PRESET, skills=[skill], variants=[Variant.FCT],
-                                                store=store))[f"{skill}/FCT"]
+    library = to_generation(preset=PRESET, store=store, skills=[skill])[skill]
+    controller = fct_training(preset=PRESET, store=store, skills=[skill], variants=[Variant.FCT])[f"{skill}/FCT"]
     config = preset.rollouts.model_copy(update={"episodes": n_shards, "episodes_per_shard": 1,
                                                 "simulations_per_batch": 1})
     plan = shards_of(plan_episodes(load_library(library), n_shards, config.seed), 1)

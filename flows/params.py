@@ -1,18 +1,21 @@
 """What every flow's parameters share: the preset, the store and where mapped work runs (the first fields of each
-deployment's form), and the task runner that the last one picks. Prefect is imported only when a runner is made:
-the command line imports this module before it configures Prefect's logging."""
+deployment's form), and the task runner that the last one picks. Each flow takes its parameters flat, typed with
+these annotations (and its own), so the Prefect UI shows one field per parameter, with choices where the values are
+fixed, and Prefect refuses a wrong value before a run starts. Prefect is imported only when a runner is made: the
+command line imports this module before it configures Prefect's logging."""
 
 from __future__ import annotations
 
 import ipaddress
 import socket
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Annotated
 from urllib.parse import urlsplit
 
-from pydantic import BaseModel, Field
+from pydantic import Field
 
 from schemas.errors import ConfigError
 from schemas.presets import PresetName
+from schemas.skills import SKILLS, SkillName
 
 if TYPE_CHECKING:
     from prefect.task_runners import TaskRunner
@@ -20,18 +23,16 @@ if TYPE_CHECKING:
 DEFAULT_SCHEDULE = "0 3 * * 1"
 """The factory deployment's rebuild schedule (cron: Mondays 03:00); ``deploy/prefect.yaml`` says the same."""
 LOCAL_WORKERS = 2
+DEFAULT_STORE = ".factory/store"
+ALL_SKILLS: list[SkillName] = list(SKILLS)
+"""The default of every ``skills`` parameter (never mutated)."""
 
-
-class StageParams(BaseModel):
-    preset: PresetName = Field("local", description="smoke, local, bench or paper")
-    store: str = Field(".factory/store", description="object store URL: a path, file:///..., or s3://bucket/prefix")
-    cluster: str | None = Field(None, description=(
-        "tcp://HOST:PORT of a Dask scheduler: trajectory groups and rollout shards run on its workers (a remote "
-        "cluster needs an s3:// store); default: a local pool of 2 processes"))
-
-    def shared(self) -> dict:
-        """The fields a flow hands to the flows it starts."""
-        return {"preset": self.preset, "store": self.store, "cluster": self.cluster}
+Preset = Annotated[PresetName, Field(description="smoke, local, bench or paper")]
+Store = Annotated[str, Field(description="object store URL: a path, file:///..., or s3://bucket/prefix")]
+Cluster = Annotated[str | None, Field(description=(
+    "tcp://HOST:PORT of a Dask scheduler: trajectory groups and rollout shards run on its workers (a remote "
+    "cluster needs an s3:// store); default: a local pool of 2 processes"))]
+Skills = Annotated[list[SkillName], Field(description="skills (default: all three)")]
 
 
 def task_runner(cluster: str | None, store: str) -> TaskRunner:

@@ -9,37 +9,27 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from prefect import flow, unmapped
-from pydantic import Field
 
-from flows.params import StageParams, task_runner
+from flows.params import ALL_SKILLS, DEFAULT_STORE, Cluster, Preset, Skills, Store, task_runner
 from flows.progress import wait_with_progress
 from opt2vla import progress
 from schemas.artifacts import ArtifactRef
 from schemas.presets import get_preset
-from schemas.skills import SKILLS, SkillName
 from tasks.to_generation import existing_library, groups_of, publish_reference_library, solve_trajectory_group
 
 
-class ToGenerationParams(StageParams):
-    """Parameters of the TO stage (shown as a form in the Prefect UI)."""
-
-    skills: list[SkillName] = Field(list(SKILLS), description="skills to generate")
-
-
-DEFAULT_TO_PARAMS = ToGenerationParams()
-
-
 @flow(name="to_generation", log_prints=True)
-def to_generation(params: ToGenerationParams = DEFAULT_TO_PARAMS) -> dict[str, ArtifactRef]:
+def to_generation(preset: Preset = "local", store: Store = DEFAULT_STORE, cluster: Cluster = None,
+                  skills: Skills = ALL_SKILLS) -> dict[str, ArtifactRef]:
     """Solve every (scene, force) case of each skill's grid with whole-body TO; publish one library per skill.
     A skill whose library already exists for the same inputs is not recomputed."""
-    preset = get_preset(params.preset)
+    settings = get_preset(preset)
     refs: dict[str, ArtifactRef] = {}
-    with task_runner(params.cluster, params.store) as runner:
+    with task_runner(cluster, store) as runner:
         pending = {}
-        for skill in params.skills:
-            config = preset.to_generation[skill]
-            existing = existing_library(config, params.store)
+        for skill in skills:
+            config = settings.to_generation[skill]
+            existing = existing_library(config, store)
             if existing is not None:
                 progress.step(f"{skill}: cached reference library {existing.digest[:12]}")
                 refs[skill] = existing
@@ -49,7 +39,7 @@ def to_generation(params: ToGenerationParams = DEFAULT_TO_PARAMS) -> dict[str, A
         wait_with_progress([f for _, futures in pending.values() for f in futures], key="to-generation-progress",
                            what="trajectory groups solved")
         for skill, (config, futures) in pending.items():
-            refs[skill] = publish_reference_library(config, [f.result() for f in futures], params.store, preset.seed)
+            refs[skill] = publish_reference_library(config, [f.result() for f in futures], store, settings.seed)
             progress.step(f"{skill}: published reference library {refs[skill].digest[:12]}: "
                           f"{progress.summary_text(refs[skill].summary)}")
     return refs

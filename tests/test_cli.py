@@ -125,11 +125,13 @@ def test_evaluations_write_into_the_ignored_run_folder_unless_out_is_given(tmp_p
 
 
 def test_the_controllers_stage_trains_only_fct_unless_asked():
-    from flows.fct_training import FctTrainingParams
+    import inspect
+
+    from flows.fct_training import fct_training
     from opt2vla.cli.common import checked_variants
     from schemas.control import Variant
 
-    assert FctTrainingParams().variants == [Variant.FCT]  # the flow's default, as the UI form shows it
+    assert inspect.signature(fct_training.fn).parameters["variants"].default == [Variant.FCT]  # as the UI form shows
     assert checked_variants(None, default=("FCT",)) == [Variant.FCT]
     assert checked_variants(["MO", "FC"], default=("FCT",)) == [Variant.MO, Variant.FC]
     assert "default: FCT" in " ".join(run("stage", "fct", "--help").stdout.split())
@@ -144,19 +146,25 @@ def test_help_shows_placeholders_not_python_types():
 
 
 def test_flow_parameters_refuse_an_unknown_preset_or_skill_before_a_run():
-    from pydantic import ValidationError
+    """What Prefect checks before a run starts (a deployment's run from the UI or the API is validated the same way),
+    and the flat form fields it shows."""
+    from prefect.exceptions import ParameterTypeError
+    from prefect.utilities.callables import parameter_schema
 
-    from flows.release import ReleaseParams
-    from flows.to_generation import ToGenerationParams
+    from flows.release import release
+    from flows.to_generation import to_generation
 
-    with pytest.raises(ValidationError, match="'smoke', 'local', 'bench' or 'paper'"):
-        ToGenerationParams(preset="locl")
-    with pytest.raises(ValidationError, match="'wipe', 'shelf_push' or 'box_pickup'"):
-        ToGenerationParams(skills=["wipe", "sweep"])
-    with pytest.raises(ValidationError, match="cannot be published"):
-        ReleaseParams(version="latest")
-    schema = ToGenerationParams.model_json_schema()["properties"]
+    with pytest.raises(ParameterTypeError, match="'smoke', 'local', 'bench' or 'paper'"):
+        to_generation.validate_parameters({"preset": "locl"})
+    with pytest.raises(ParameterTypeError, match="'wipe', 'shelf_push' or 'box_pickup'"):
+        to_generation.validate_parameters({"skills": ["wipe", "sweep"]})
+    with pytest.raises(ParameterTypeError, match="cannot be published"):
+        release.validate_parameters({"version": "latest"})
+    assert release.validate_parameters({"preset": "smoke", "version": "v3"})["version"] == "v3"
+    schema = parameter_schema(release).model_dump()["properties"]
+    assert list(schema) == ["preset", "store", "cluster", "skills", "version"]  # one form field per parameter
     assert schema["preset"]["enum"] == ["smoke", "local", "bench", "paper"]  # a dropdown in the UI's form
+    assert all(field.get("description") for field in schema.values())
 
 
 def test_the_consoles_prefect_logging_config_loads_and_quiets_the_exit_drain(tmp_path):

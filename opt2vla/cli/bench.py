@@ -174,15 +174,14 @@ def bench_factory(
     import time
 
     def call():
-        from flows.factory import FactoryParams, factory
+        from flows.factory import factory
 
         with tempfile.TemporaryDirectory(prefix="bench_factory_") as tmp:
-            params = FactoryParams(preset=preset, store=tmp)
             start = time.perf_counter()
-            factory(params)
+            factory(preset=preset, store=tmp)
             first = time.perf_counter() - start
             start = time.perf_counter()
-            factory(params)
+            factory(preset=preset, store=tmp)
             rerun = time.perf_counter() - start
         return {"preset": preset, "first_run_s": first, "rerun_s": rerun, "ratio": rerun / first}
 

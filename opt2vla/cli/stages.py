@@ -49,9 +49,9 @@ def factory(
     checked_cluster(cluster, url)
 
     def call():
-        from flows.factory import FactoryParams, factory
+        from flows.factory import factory
 
-        return factory(FactoryParams(preset=preset, store=url, cluster=cluster, vla=vla))
+        return factory(preset=preset, store=url, cluster=cluster, vla=vla)
 
     _print_release(run_flow(call), store)
 
@@ -78,9 +78,9 @@ def stage_to(
     skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url, cluster)
 
     def call():
-        from flows.to_generation import ToGenerationParams, to_generation
+        from flows.to_generation import to_generation
 
-        return to_generation(ToGenerationParams(preset=preset, skills=skills, store=url, cluster=cluster))
+        return to_generation(preset=preset, store=url, cluster=cluster, skills=skills)
 
     print_refs(run_flow(call))
 
@@ -104,10 +104,9 @@ def stage_fct(
     skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url, cluster)
 
     def call():
-        from flows.fct_training import FctTrainingParams, fct_training
+        from flows.fct_training import fct_training
 
-        return fct_training(FctTrainingParams(preset=preset, skills=skills, variants=variants, store=url,
-                                                 cluster=cluster))
+        return fct_training(preset=preset, store=url, cluster=cluster, skills=skills, variants=variants)
 
     print_refs(run_flow(call))
 
@@ -124,9 +123,9 @@ def stage_rollouts(
     skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url, cluster)
 
     def call():
-        from flows.rollouts import RolloutParams, rollouts
+        from flows.rollouts import rollouts
 
-        return rollouts(RolloutParams(preset=preset, skills=skills, store=url, cluster=cluster))
+        return rollouts(preset=preset, store=url, cluster=cluster, skills=skills)
 
     for name, refs in run_flow(call).items():
         print_refs({f"{name}/{i}": ref for i, ref in enumerate(refs)})
@@ -149,10 +148,9 @@ def stage_release(
     skills, url = checked_stage_inputs(skill, preset, store, s3_endpoint_url, cluster)
 
     def call():
-        from flows.release import ReleaseParams, release
+        from flows.release import release
 
-        return release(ReleaseParams(preset=preset, skills=skills, store=url, cluster=cluster,
-                                     version=version))
+        return release(preset=preset, store=url, cluster=cluster, skills=skills, version=version)
 
     _print_release(run_flow(call), store)
 
@@ -179,9 +177,9 @@ def stage_vla(
     resolve_release(opened, release or get_preset(preset).release.name)  # a missing release fails here, serverless
 
     def call():
-        from flows.vla_training import VlaTrainingParams, vla_training
+        from flows.vla_training import vla_training
 
-        return vla_training(VlaTrainingParams(preset=preset, release=release, variants=variant, store=opened.url))
+        return vla_training(preset=preset, store=opened.url, release=release, variants=variant)
 
     print_refs(run_flow(call))
 

@@ -6,13 +6,12 @@ from storage import list_artifacts, open_store, verify_artifact
 
 
 def test_the_to_stage_on_a_dask_cluster_writes_what_the_local_pool_writes(prefect_api, tmp_path):
-    from flows.to_generation import ToGenerationParams, to_generation
+    from flows.to_generation import to_generation
 
-    local = to_generation(ToGenerationParams(preset="smoke", skills=["box_pickup"], store=str(tmp_path / "local")))
+    local = to_generation(preset="smoke", skills=["box_pickup"], store=str(tmp_path / "local"))
     with loopback_cluster(workers=1) as cluster:
         store = str(tmp_path / "dask")
-        ref = to_generation(ToGenerationParams(preset="smoke", skills=["box_pickup"], store=store,
-                                               cluster=cluster.address))["box_pickup"]
+        ref = to_generation(preset="smoke", skills=["box_pickup"], store=store, cluster=cluster.address)["box_pickup"]
     assert ref.digest == local["box_pickup"].digest
     assert verify_artifact(open_store(store), "to_generation", ref.digest) == []
     [on_dask] = list_artifacts(open_store(store), "to_generation")
@@ -31,7 +30,7 @@ def test_a_worker_killed_mid_task_loses_nothing(prefect_api, tmp_path):
 
     from distributed import Client
 
-    from flows.to_generation import ToGenerationParams, to_generation
+    from flows.to_generation import to_generation
 
     store = str(tmp_path / "store")
     with loopback_cluster(workers=2) as cluster, Client(cluster.address) as client:
@@ -51,8 +50,7 @@ def test_a_worker_killed_mid_task_loses_nothing(prefect_api, tmp_path):
 
         killer = threading.Thread(target=kill_the_first_busy_worker)
         killer.start()
-        refs = to_generation(ToGenerationParams(preset="smoke", skills=["wipe", "box_pickup"], store=store,
-                                                cluster=cluster.address))
+        refs = to_generation(preset="smoke", skills=["wipe", "box_pickup"], store=store, cluster=cluster.address)
         killer.join()
     assert victims, "no worker was busy: nothing was killed"
     opened = open_store(store)

@@ -22,6 +22,8 @@ def test_the_recipe_and_the_served_deployments_agree():
         path, function = recipe[name]["entrypoint"].split(":")
         assert getattr(importlib.import_module(path.removesuffix(".py").replace("/", ".")), function).name == \
             deployment.flow_name
-        served_params = deployment.parameters["params"]
-        for key, value in recipe[name]["parameters"]["params"].items():
-            assert served_params[key] == value, (name, key)
+        assert deployment.parameters == recipe[name]["parameters"] == {"preset": "local", "store": ".factory/store"}
+        fields = deployment._parameter_openapi_schema.properties  # the form the UI draws and the server enforces
+        assert list(fields)[:2] == ["preset", "store"], name  # flat: one form field per parameter
+        assert fields["preset"]["enum"] == ["smoke", "local", "bench", "paper"], name
+        assert deployment.enforce_parameter_schema, name

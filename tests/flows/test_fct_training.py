@@ -19,13 +19,13 @@ class StepLines(progress.Listener):
 
 
 def test_fct_training_trains_exports_and_caches(prefect_api, tmp_path):
-    from flows.fct_training import FctTrainingParams, fct_training
+    from flows.fct_training import fct_training
     from schemas.control import Variant
 
     store = str(tmp_path / "store")
-    params = FctTrainingParams(preset="smoke", skills=["box_pickup"], variants=[Variant.MO], store=store)
+    params = dict(preset="smoke", skills=["box_pickup"], variants=[Variant.MO], store=store)
     with progress.listening(StepLines()) as lines:
-        first = fct_training(params)
+        first = fct_training(**params)
     # a training is announced with the hint that a committed controller is seeded, not trained again
     assert any("training it" in line and "make seed-store PRESET=smoke" in line for line in lines.lines)
     ref = first["box_pickup/MO"]
@@ -35,7 +35,7 @@ def test_fct_training_trains_exports_and_caches(prefect_api, tmp_path):
     assert manifest["upstream"] == {"to_generation": to_digest}
     assert verify_artifact(open_store(store), "fct_training", ref.digest) == []
     with progress.listening(StepLines()) as lines:
-        again = fct_training(params)
+        again = fct_training(**params)
     assert again == first
     assert not any("training it" in line for line in lines.lines)
     # the ONNX export stands alone (weights embedded) and agrees with the TorchScript one

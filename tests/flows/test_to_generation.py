@@ -35,16 +35,16 @@ def _task_runs(flow_run_id, expected: int, timeout_s: float = 30.0) -> int:
 
 def test_unchanged_rerun_executes_nothing_and_a_changed_grid_reruns_only_its_skill(prefect_api, tmp_path,
                                                                                       monkeypatch):
-    from flows.to_generation import ToGenerationParams, to_generation
+    from flows.to_generation import to_generation
 
     store = str(tmp_path / "store")
-    params = ToGenerationParams(preset="smoke", skills=["wipe", "box_pickup"], store=store)
-    first = to_generation(params, return_state=True)
+    params = dict(preset="smoke", skills=["wipe", "box_pickup"], store=store)
+    first = to_generation(**params, return_state=True)
     refs = first.result()
     assert set(refs) == {"wipe", "box_pickup"} and all(r.summary["valid"] == 2 for r in refs.values())
     assert _task_runs(first.state_details.flow_run_id, 4) == 4  # a group and a publish per skill
 
-    again = to_generation(params, return_state=True)
+    again = to_generation(**params, return_state=True)
     assert again.result() == refs
     assert _task_runs(again.state_details.flow_run_id, 0) == 0
 
@@ -54,7 +54,7 @@ def test_unchanged_rerun_executes_nothing_and_a_changed_grid_reruns_only_its_ski
         "wipe": ToGenerationConfig(skill="wipe", grid=WipeGrid(forces_n=(5.0, 10.0))),
     }})
     monkeypatch.setitem(presets.PRESETS, "smoke", changed)
-    third = to_generation(params, return_state=True)
+    third = to_generation(**params, return_state=True)
     new_refs = third.result()
     assert new_refs["box_pickup"] == refs["box_pickup"]
     assert new_refs["wipe"].digest != refs["wipe"].digest
@@ -66,13 +66,13 @@ def test_unchanged_rerun_executes_nothing_and_a_changed_grid_reruns_only_its_ski
 def test_a_deleted_store_is_rebuilt_whatever_prefect_remembers(prefect_api, tmp_path):
     """The store is the one cache: with the store gone and Prefect's records kept, the rerun recomputes the
     artifact (a task result cache keyed on the digest returned a reference to the deleted artifact)."""
-    from flows.to_generation import ToGenerationParams, to_generation
+    from flows.to_generation import to_generation
 
     store = tmp_path / "store"
-    params = ToGenerationParams(preset="smoke", skills=["box_pickup"], store=str(store))
-    ref = to_generation(params)["box_pickup"]
+    params = dict(preset="smoke", skills=["box_pickup"], store=str(store))
+    ref = to_generation(**params)["box_pickup"]
     shutil.rmtree(store)
-    assert to_generation(params)["box_pickup"].digest == ref.digest
+    assert to_generation(**params)["box_pickup"].digest == ref.digest
     assert verify_artifact(open_store(str(store)), "to_generation", ref.digest) == []
 
 
@@ -103,10 +103,10 @@ def test_a_killed_stage_leaves_no_partial_artifact_and_the_rerun_completes(prefe
 
 @pytest.mark.parametrize("flip_file", ["library.parquet"])
 def test_artifacts_verify_names_a_flipped_byte(prefect_api, tmp_path, flip_file):
-    from flows.to_generation import ToGenerationParams, to_generation
+    from flows.to_generation import to_generation
 
     store = tmp_path / "store"
-    ref = to_generation(ToGenerationParams(preset="smoke", skills=["box_pickup"], store=str(store)))["box_pickup"]
+    ref = to_generation(preset="smoke", skills=["box_pickup"], store=str(store))["box_pickup"]
     path = store / "artifacts" / "to_generation" / ref.digest / flip_file
     data = bytearray(path.read_bytes())
     data[len(data) // 2] ^= 0xFF

@@ -9,6 +9,7 @@ import shutil
 import subprocess
 import sys
 import time
+import urllib.error
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -83,7 +84,8 @@ def _open_custom_run(driver: webdriver.Chrome, ui: Served, deployment: str) -> N
 
 
 def _field(driver: webdriver.Chrome, label: str):
-    """The first text box or choice (a ``Literal`` parameter) after the form's ``label``."""
+    """The first text box or choice (a ``Literal`` parameter) after the form's ``label`` (a flow parameter's name:
+    the form shows one field per parameter)."""
     return driver.find_element(By.XPATH, f"//*[normalize-space(text())='{label} (Optional)']"
                                          "/following::*[self::textarea or self::select][1]")
 
@@ -186,8 +188,8 @@ def factory_from_form(browser, ui, tmp_path_factory) -> tuple[Path, str]:
     shots = tmp_path_factory.mktemp("factory")
     store = shots / "store"
     _open_custom_run(browser, ui, "factory")
-    _fill(browser, "Preset", "smoke")
-    _fill(browser, "Store", str(store))
+    _fill(browser, "preset", "smoke")
+    _fill(browser, "store", str(store))
     _submit_and_wait(browser, ui, "factory", shots, "factory")
     text = _open_artifact(browser, "factory-summary")
     browser.save_screenshot(str(shots / "factory-3-artifacts.png"))
@@ -224,12 +226,26 @@ def test_the_stores_report_opens_in_the_browser_without_errors(browser, factory_
     browser.save_screenshot(str(tmp_path / "report.png"))
 
 
+def test_a_run_with_an_unknown_preset_is_refused_before_it_starts(browser, ui):
+    """The form offers the presets as a choice; a request that names another (the API the form posts to) is refused
+    by the server, and no run is created."""
+    _open_custom_run(browser, ui, "factory")
+    offered = [o.get_attribute("value") for o in Select(_field(browser, "preset")).options]
+    assert {"smoke", "local", "bench", "paper"} <= set(offered) and "locl" not in offered
+    [record] = ui.post("deployments/filter", {"deployments": {"name": {"any_": ["factory"]}}})
+    before = _deployment_runs(ui, "factory")
+    with pytest.raises(urllib.error.HTTPError) as refused:
+        ui.post(f"deployments/{record['id']}/create_flow_run", {"parameters": {"preset": "locl"}})
+    assert refused.value.code in (409, 422) and "locl" in refused.value.read().decode()
+    assert _deployment_runs(ui, "factory") == before
+
+
 def test_one_stage_rerun_from_its_form_runs_only_that_skill(browser, ui, tmp_path):
     store = tmp_path / "store"
     _open_custom_run(browser, ui, "to_generation")
-    _choose(browser, "Skills", ["wipe"])  # the skills are a multiple choice: keep wipe only
-    _fill(browser, "Preset", "smoke")
-    _fill(browser, "Store", str(store))
+    _choose(browser, "skills", ["wipe"])  # the skills are a multiple choice: keep wipe only
+    _fill(browser, "preset", "smoke")
+    _fill(browser, "store", str(store))
     _submit_and_wait(browser, ui, "to_generation", tmp_path, "to_generation")
     assert "wipe" in _open_artifact(browser, "to-library-wipe")
     assert [m["summary"]["skill"] for m in list_artifacts(open_store(str(store)), "to_generation")] == ["wipe"]
