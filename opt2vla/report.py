@@ -143,8 +143,6 @@ def preset_label(manifest: dict) -> str:
 
 
 def _made_by(preset: Preset, stage: str, config: dict) -> bool:
-    from tasks.vla import training_config
-
     skill = config.get("skill")
     if stage == "to_generation":
         return skill in preset.to_generation and config == preset.to_generation[skill].model_dump(mode="json")
@@ -153,7 +151,7 @@ def _made_by(preset: Preset, stage: str, config: dict) -> bool:
     if stage == "release":
         return config == preset.release.model_dump(mode="json")
     if stage == "vla_training":
-        return config == training_config(str(config.get("variant")), preset.vla)
+        return config == preset.vla.artifact_config(str(config.get("variant")))
     return False
 
 

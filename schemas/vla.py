@@ -84,6 +84,11 @@ class VlaTrainingConfig(BaseModel):
                                "run one at a time and use both cores)")
     model: VlaModelConfig = VlaModelConfig()
 
+    def artifact_config(self, variant: str) -> dict:
+        """The config a variant's ``vla_training`` artifact is keyed on (``tasks/vla.py``): these settings without
+        the list of variants, plus the variant."""
+        return {"variant": variant, **self.model_dump(mode="json", exclude={"variants"})}
+
     @field_validator("variants")
     @classmethod
     def _known(cls, variants: tuple[str, ...]) -> tuple[str, ...]:

@@ -32,13 +32,8 @@ def features_artifact(release: dict, model: VlaModelConfig) -> StageArtifact:
     return StageArtifact(FEATURES_STAGE, _features_config(model), {"release": release["digest"]})
 
 
-def training_config(variant: str, config: VlaTrainingConfig) -> dict:
-    """The config a variant's ``vla_training`` artifact is keyed on."""
-    return {"variant": variant, **config.model_dump(mode="json", exclude={"variants"})}
-
-
 def training_artifact(variant: str, config: VlaTrainingConfig, release: dict, features: ArtifactRef) -> StageArtifact:
-    return StageArtifact(TRAINING_STAGE, training_config(variant, config),
+    return StageArtifact(TRAINING_STAGE, config.artifact_config(variant),
                          {"release": release["digest"], FEATURES_STAGE: features.digest})
 
 
