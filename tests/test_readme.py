@@ -1,5 +1,6 @@
 """The README stays a guide whose numbers are true: at most 250 lines, and every row of its headline table equals
-the value in the committed file the row names (a percentage to 0.1, newtons to 0.01, a p-value to 4 decimals)."""
+the value in the committed file the row names (a percentage to 0.1, newtons to 0.01, a p-value to 4 decimals); and
+results/README.md stays an index of questions (at most 500 lines) whose links, and its history files', resolve."""
 
 import json
 import re
@@ -36,3 +37,13 @@ def test_every_headline_number_is_the_one_in_its_file():
         actual = _lookup(json.loads((ROOT / row["file"]).read_text()), row["key"])
         shown = {" %": f"{100 * actual:.1f}", " N": f"{actual:.2f}", None: f"{actual:.4f}"}[row["unit"]]
         assert shown == row["value"], f"{row['what']}: README {row['value']}, {row['file']} {row['key']} = {actual}"
+
+
+def test_the_results_readme_is_an_index_of_questions():
+    readme = ROOT / "results" / "README.md"
+    assert len(readme.read_text().splitlines()) <= 500
+    link = re.compile(r"\]\(([^)\s]+)\)")
+    for page in [readme, *sorted((ROOT / "results" / "history").glob("*.md"))]:
+        targets = [t for t in link.findall(page.read_text()) if not t.startswith(("http", "#", "mailto"))]
+        missing = [t for t in targets if not (page.parent / t.split("#", 1)[0]).exists()]
+        assert not missing, f"{page.relative_to(ROOT)}: {missing}"
