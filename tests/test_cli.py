@@ -140,7 +140,7 @@ def test_the_controllers_stage_trains_only_fct_unless_asked():
 def test_help_shows_placeholders_not_python_types():
     text = run("eval", "vla", "--help").stdout
     assert "PATH" in text and "TEXT..." in text
-    for args in (("eval", "vla"), ("stage", "to"), ("dataset",), ()):
+    for args in (("eval", "vla"), ("stage", "to"), ("dataset",), (), ("artifacts", "fetch"), ("dataset", "pull")):
         shown = run(*args, "--help").stdout
         assert "--help" in shown and re.search(r"<\w[^>]*>", shown) is None, args  # no <bool>, <str>, <list[str]>
 

@@ -24,16 +24,22 @@ PLACEHOLDERS = {"str": "TEXT", "int": "INTEGER", "float": "NUMBER", "path": "PAT
 
 
 def _plain_placeholders(command: typer.core.TyperGroup | typer.core.TyperCommand) -> None:
-    """Give every option a placeholder in capitals (TEXT, INTEGER, PATH, [a|b]; none for a flag) where typer would
-    show a Python type name (``<str>``, ``<list[str]>``, ``<bool>``). Set on the built command, by hand: typer has
-    no setting for it."""
+    """Give every option and argument a placeholder in capitals (TEXT, INTEGER, PATH, [a|b]; none for a flag) where
+    typer would show a Python type name (``<str>``, ``<list[str]>``, ``<bool>``). Set on the built command, by hand:
+    typer has no setting for it (an argument's type column ignores its metavar, so its display is replaced)."""
     for param in command.params:
-        if isinstance(param, typer.core.TyperOption) and param.metavar is None:
-            label = param.display_type(None).strip("<>")
-            many = label.startswith("list[")
-            label = label.removeprefix("list[").removesuffix("]")
-            label = "" if param.is_flag else PLACEHOLDERS.get(label, f"[{label}]" if "|" in label else label.upper())
-            param.metavar = label + ("..." if many and label else "")
+        if not isinstance(param, typer.core.TyperOption | typer.core.TyperArgument) or param.metavar is not None:
+            continue
+        label = param.display_type(None).strip("<>")
+        many = label.startswith("list[")
+        label = label.removeprefix("list[").removesuffix("]")
+        flag = isinstance(param, typer.core.TyperOption) and param.is_flag
+        label = "" if flag else PLACEHOLDERS.get(label, f"[{label}]" if "|" in label else label.upper())
+        label += "..." if many and label else ""
+        if isinstance(param, typer.core.TyperOption):
+            param.metavar = label
+        else:
+            param.display_type_rich = lambda ctx, shown=label: shown
     original_help_option = command.get_help_option
 
     def help_option_as_flag(ctx: typer.Context):  # click builds ``--help`` on first use, typer then shows <bool>
