@@ -48,7 +48,7 @@ bench-results: $(STAMP)
 	$(VENV)/bin/opt2vla eval forces --preset bench --store $(STORE) --out results
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check opt2vla schemas storage tasks flows tests plugins
+	$(VENV)/bin/ruff check opt2vla schemas storage tasks flows cli tests plugins
 
 clean:
 	rm -rf .factory .pytest_cache

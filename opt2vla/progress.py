@@ -2,7 +2,7 @@
 
 The library reports (``Bar.advance``, ``step``) without knowing who shows it: the flows turn bars into Prefect
 progress artifacts (the UI, ``flows/progress.py``), and the command line, when it runs a flow in its own process,
-draws rich bars and prints the step lines on its console (``opt2vla/cli/progress.py``). With no listener a bar is a
+draws rich bars and prints the step lines on its console (``cli/progress.py``). With no listener a bar is a
 counter and a step is a ``print`` (which a flow's ``log_prints`` sends to its run log).
 """
 

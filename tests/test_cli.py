@@ -9,7 +9,7 @@ import sys
 import pytest
 from PIL import Image
 
-CLI = [sys.executable, "-m", "opt2vla.cli"]
+CLI = [sys.executable, "-m", "cli"]
 
 
 def run(*args: str) -> subprocess.CompletedProcess:
@@ -127,8 +127,8 @@ def test_evaluations_write_into_the_ignored_run_folder_unless_out_is_given(tmp_p
 def test_the_controllers_stage_trains_only_fct_unless_asked():
     import inspect
 
+    from cli.common import checked_variants
     from flows.fct_training import fct_training
-    from opt2vla.cli.common import checked_variants
     from schemas.control import Variant
 
     assert inspect.signature(fct_training.fn).parameters["variants"].default == [Variant.FCT]  # as the UI form shows
@@ -173,7 +173,7 @@ def test_the_consoles_prefect_logging_config_loads_and_quiets_the_exit_drain(tmp
     import yaml
 
     script = ("import os; os.environ.pop('PREFECT_LOGGING_SETTINGS_PATH', None); "
-              "from opt2vla.cli.common import _quiet_prefect_console; _quiet_prefect_console(); "
+              "from cli.common import _quiet_prefect_console; _quiet_prefect_console(); "
               "print(os.environ['PREFECT_LOGGING_SETTINGS_PATH'])")
     env = {k: v for k, v in os.environ.items() if k not in ("OPT2VLA_DEBUG", "OPT2VLA_VERBOSE")}
     done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, env=env,

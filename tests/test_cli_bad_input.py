@@ -16,7 +16,7 @@ from storage import open_store
 from tests.storage.seaweed import READ_ONLY_ACCESS_KEY, READ_ONLY_SECRET_KEY
 from tests.storage.test_untrusted_input import hostile_release
 
-CLI = [sys.executable, "-m", "opt2vla.cli"]
+CLI = [sys.executable, "-m", "cli"]
 EXPENSIVE_S = 5.0
 
 

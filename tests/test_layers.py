@@ -1,5 +1,6 @@
-"""The science package's import graph runs one way: no package imports from a layer above its own, and none but the
-command line (which drives the flows) imports Prefect, ``flows`` or ``tasks``."""
+"""The import graph runs one way: no package imports from a layer above its own (the science package ``opt2vla``,
+then ``storage``, ``tasks``, ``flows`` and, on top, the command line ``cli``), so ``opt2vla`` imports no Prefect,
+``flows``, ``tasks`` or ``cli``."""
 
 from __future__ import annotations
 
@@ -17,9 +18,12 @@ LAYERS: list[set[str]] = [
     {"opt2vla.rollouts", "opt2vla.vla"},
     {"opt2vla.evaluation"},
     {"storage", "opt2vla.report"},
-    {"prefect", "tasks", "flows", "opt2vla.cli"},
+    {"prefect", "tasks"},
+    {"flows"},
+    {"cli"},
 ]
 """Bottom to top. ``opt2vla.report`` reads artifacts from the store; the CLI sits on everything."""
+PACKAGES = ("schemas", "opt2vla", "storage", "tasks", "flows", "cli")
 
 
 def _part(module: str) -> str:
@@ -44,7 +48,7 @@ def _imports(path: Path) -> set[str]:
 
 def test_no_import_runs_back_up_a_layer() -> None:
     upward = []
-    for path in sorted((ROOT / "opt2vla").rglob("*.py")):
+    for path in sorted(p for package in PACKAGES for p in (ROOT / package).rglob("*.py")):
         source = _part(".".join(path.relative_to(ROOT).with_suffix("").parts))
         own = _layer(source)
         assert own is not None, f"{path.relative_to(ROOT)}: {source} is in no layer of {__file__}"
@@ -55,8 +59,7 @@ def test_no_import_runs_back_up_a_layer() -> None:
     assert upward == []
 
 
-def test_only_the_command_line_imports_prefect() -> None:
+def test_the_science_package_imports_no_prefect_flows_tasks_or_cli() -> None:
     offenders = [f"{path.relative_to(ROOT)} imports {name}" for path in sorted((ROOT / "opt2vla").rglob("*.py"))
-                 if "cli" not in path.relative_to(ROOT).parts for name in sorted(_imports(path))
-                 if _part(name) in {"prefect", "flows", "tasks"}]
+                 for name in sorted(_imports(path)) if _part(name) in {"prefect", "flows", "tasks", "cli"}]
     assert offenders == []

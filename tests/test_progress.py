@@ -36,7 +36,7 @@ def test_the_console_of_work_outside_a_flow_shows_each_step_once(capsys):
 
     from rich.console import Console
 
-    from opt2vla.cli.progress import ConsoleProgress
+    from cli.progress import ConsoleProgress
 
     screen = StringIO()
     with ConsoleProgress(Console(file=screen, width=80), show_steps=False):
@@ -52,7 +52,7 @@ def test_a_console_that_is_not_a_terminal_prints_long_bars_as_plain_lines():
 
     from rich.console import Console
 
-    from opt2vla.cli.progress import ConsoleProgress
+    from cli.progress import ConsoleProgress
 
     log = StringIO()
     with ConsoleProgress(Console(file=log, width=80), plain_every_s=0.0):  # a log file: rich draws no bars there

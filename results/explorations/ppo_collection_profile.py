@@ -13,7 +13,7 @@ import time
 import torch
 from rsl_rl.runners import OnPolicyRunner
 
-from opt2vla.cli.bench import _smoke_library
+from cli.bench import _smoke_library
 from opt2vla.control.env import ForceTrackingEnv
 from opt2vla.control.training import runner_config
 from schemas.control import PPOSettings, Variant

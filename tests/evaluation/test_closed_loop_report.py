@@ -88,7 +88,7 @@ def test_tables_count_every_episode_and_table_iv_only_windows(tmp_path) -> None:
 
 
 def test_eval_vla_without_trained_variants_is_one_line(tmp_path) -> None:
-    done = subprocess.run([sys.executable, "-m", "opt2vla.cli", "eval", "vla", "--store", str(tmp_path / "s"),
+    done = subprocess.run([sys.executable, "-m", "cli", "eval", "vla", "--store", str(tmp_path / "s"),
                            "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "no release 'g1-force-local'" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
@@ -99,7 +99,7 @@ def test_eval_vla_without_trained_variants_is_one_line(tmp_path) -> None:
     ([], "no wipe FCT controller for preset 'local'"),  # no release asked for: the controllers are what is missing
     (["--variant", "C7"], "--oracles-only evaluates no planner: leave out --variant and --release")])
 def test_eval_vla_oracles_only_needs_no_release(tmp_path, extra: list[str], message: str) -> None:
-    done = subprocess.run([sys.executable, "-m", "opt2vla.cli", "eval", "vla", "--oracles-only", *extra, "--store",
+    done = subprocess.run([sys.executable, "-m", "cli", "eval", "vla", "--oracles-only", *extra, "--store",
                            str(tmp_path / "s"), "--out", str(tmp_path / "out")], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 2 and message in done.stderr and len(done.stderr.strip().splitlines()) == 1

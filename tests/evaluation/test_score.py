@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from opt2vla.cli import app
+from cli import app
 from opt2vla.control.rollout import teacher_actor
 from opt2vla.dataset.camera_frame import CameraMount
 from opt2vla.dataset.mcap_log import ControlLog, relabel_episode_mcap, write_episode_mcap

@@ -64,7 +64,7 @@ def test_scores_round_trip_through_the_episodes_file(tmp_path) -> None:
 
 
 def test_compare_reads_the_committed_v5_comparison_as_the_readme_quotes_it() -> None:
-    done = subprocess.run([sys.executable, "-m", "opt2vla.cli", "eval", "compare", str(COMMITTED_V5), "--json"],
+    done = subprocess.run([sys.executable, "-m", "cli", "eval", "compare", str(COMMITTED_V5), "--json"],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout)

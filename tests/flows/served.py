@@ -56,7 +56,7 @@ def serve(tmp_path: Path, preset: str, store: Path, schedule: str = "off",
     env["PREFECT_HOME"] = str(tmp_path / "prefect")
     env.update(server_settings or {})
     process = subprocess.Popen(
-        [sys.executable, "-m", "opt2vla.cli", "serve", "--port", str(port), "--schedule", schedule,
+        [sys.executable, "-m", "cli", "serve", "--port", str(port), "--schedule", schedule,
          "--preset", preset, "--store", str(store)],
         env=env, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
     )

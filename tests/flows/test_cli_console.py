@@ -6,7 +6,7 @@ import os
 import subprocess
 import sys
 
-CLI = [sys.executable, "-m", "opt2vla.cli"]
+CLI = [sys.executable, "-m", "cli"]
 
 
 def _progress_artifacts(api: str, key: str) -> list:

@@ -11,7 +11,7 @@ from storage import open_store
 from storage.artifacts import manifest_key
 from tasks.to_generation import STAGE, library_artifact
 
-CLI = [sys.executable, "-m", "opt2vla.cli"]
+CLI = [sys.executable, "-m", "cli"]
 
 
 def test_a_failing_stage_ends_in_one_error_line_without_tracebacks(prefect_api, tmp_path):

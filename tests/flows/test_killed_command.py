@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-CLI = [sys.executable, "-m", "opt2vla.cli"]
+CLI = [sys.executable, "-m", "cli"]
 
 
 def descendants(pid: int) -> set[int]:

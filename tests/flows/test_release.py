@@ -16,7 +16,7 @@ import pyarrow.parquet as pq
 
 from storage import list_artifacts, open_store
 
-CLI = [sys.executable, "-m", "opt2vla.cli"]
+CLI = [sys.executable, "-m", "cli"]
 RELEASE = ["stage", "release", "--preset", "smoke", "--skill", "box_pickup"]
 
 

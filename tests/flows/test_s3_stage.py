@@ -7,7 +7,7 @@ import uuid
 
 import pytest
 
-CLI = [sys.executable, "-m", "opt2vla.cli"]
+CLI = [sys.executable, "-m", "cli"]
 
 
 def _env(s3_server, secret: str | None = None, **extra: str) -> dict[str, str]:

@@ -53,7 +53,7 @@ def test_served_factory_runs_from_the_api_then_on_its_schedule_as_a_cache_hit(tm
         # --schedule off: the scheduler had time to act, and only the API's run exists
         assert [r["state_type"] for r in _factory_runs(served)] == ["COMPLETED"]
         before = len(served.post("flow_runs/filter", {}))
-        beside = subprocess.run([sys.executable, "-m", "opt2vla.cli", "stage", "to", "--preset", "smoke", "--store",
+        beside = subprocess.run([sys.executable, "-m", "cli", "stage", "to", "--preset", "smoke", "--store",
                                  str(store_path)], cwd=tmp_path, capture_output=True, text=True, timeout=300,
                                 env={k: v for k, v in served.env.items() if k != "PREFECT_API_URL"})
         assert beside.returncode == 0, beside.stderr[-2000:]

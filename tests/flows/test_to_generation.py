@@ -78,7 +78,7 @@ def test_a_deleted_store_is_rebuilt_whatever_prefect_remembers(prefect_api, tmp_
 
 def test_a_killed_stage_leaves_no_partial_artifact_and_the_rerun_completes(prefect_api, tmp_path):
     store = tmp_path / "store"
-    cli = [sys.executable, "-m", "opt2vla.cli", "stage", "to", "--preset", "smoke", "--store", str(store)]
+    cli = [sys.executable, "-m", "cli", "stage", "to", "--preset", "smoke", "--store", str(store)]
     env = {**os.environ, "PREFECT_API_URL": prefect_api}
     victim = subprocess.Popen(cli, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                               start_new_session=True)
@@ -111,7 +111,7 @@ def test_artifacts_verify_names_a_flipped_byte(prefect_api, tmp_path, flip_file)
     data = bytearray(path.read_bytes())
     data[len(data) // 2] ^= 0xFF
     path.write_bytes(bytes(data))
-    cli = [sys.executable, "-m", "opt2vla.cli", "artifacts", "verify", "to_generation", ref.digest[:10],
+    cli = [sys.executable, "-m", "cli", "artifacts", "verify", "to_generation", ref.digest[:10],
            "--store", str(store)]
     done = subprocess.run(cli, capture_output=True, text=True, timeout=120)
     assert done.returncode == 1

@@ -209,7 +209,7 @@ def test_factory_started_from_the_deployment_form_completes_and_shows_its_summar
 
 def test_the_stores_report_opens_in_the_browser_without_errors(browser, factory_from_form, tmp_path):
     store, _ = factory_from_form
-    done = subprocess.run([sys.executable, "-m", "opt2vla.cli", "report", "--store", str(store), "--out",
+    done = subprocess.run([sys.executable, "-m", "cli", "report", "--store", str(store), "--out",
                            str(tmp_path / "report")], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     browser.get((tmp_path / "report" / "index.html").as_uri())

@@ -17,7 +17,7 @@ from storage import fetch_artifact, list_artifacts, open_store, write_artifact
 from storage.releases import RELEASE_STAGE, publish_release
 from tests.vla.conftest import write_release
 
-CLI = [sys.executable, "-m", "opt2vla.cli"]
+CLI = [sys.executable, "-m", "cli"]
 NAME = "g1-vla-test"
 
 

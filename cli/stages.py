@@ -7,8 +7,7 @@ from typing import Annotated
 
 import typer
 
-from flows.params import DEFAULT_SCHEDULE
-from opt2vla.cli.common import (
+from cli.common import (
     DEFAULT_STORE,
     PREFECT_HOME,
     ClusterOption,
@@ -28,6 +27,7 @@ from opt2vla.cli.common import (
     run_flow,
     stage_app,
 )
+from flows.params import DEFAULT_SCHEDULE
 from schemas.errors import ConfigError
 
 

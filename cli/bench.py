@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from opt2vla.cli.common import (
+from cli.common import (
     DEFAULT_STORE,
     EndpointOption,
     PresetOption,

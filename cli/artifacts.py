@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from opt2vla.cli.common import (
+from cli.common import (
     DEFAULT_STORE,
     DigestArgument,
     EndpointOption,

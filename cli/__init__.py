@@ -8,7 +8,7 @@ import sys
 import typer
 import typer.core
 
-from opt2vla.cli.common import app, debugging, print_error
+from cli.common import app, debugging, print_error
 from schemas.errors import ConfigError
 from storage.errors import StorageError
 
@@ -16,7 +16,7 @@ __all__ = ["app", "main"]
 COMMAND_GROUPS = ("stages", "scene", "datasets", "evaluate", "artifacts", "report", "bench")
 """Imported in this order, they register their commands in the order ``--help`` lists them."""
 for _group in COMMAND_GROUPS:
-    importlib.import_module(f"opt2vla.cli.{_group}")
+    importlib.import_module(f"cli.{_group}")
 
 
 PLACEHOLDERS = {"str": "TEXT", "int": "INTEGER", "float": "NUMBER", "path": "PATH", "int range": "INTEGER",

@@ -10,7 +10,7 @@ from typing import Annotated
 
 import typer
 
-from opt2vla.cli.common import app, console, print_result, robot_app, scene_app
+from cli.common import app, console, print_result, robot_app, scene_app
 from schemas.errors import ConfigError
 from storage.paths import check_writable
 

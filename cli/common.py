@@ -197,7 +197,7 @@ def _quiet_prefect_console() -> None:
         return  # another Prefect layout: keep its logging as it is
     PREFECT_HOME.mkdir(parents=True, exist_ok=True)
     path = PREFECT_HOME / "logging.yml"
-    text = text.replace(original, "(): opt2vla.cli.common.traceback_free_formatter")
+    text = text.replace(original, "(): cli.common.traceback_free_formatter")
     console_level = "  console:\n    level: 0\n"
     if not verbose() and console_level in text:
         text = text.replace(console_level, "  console:\n    level: WARNING\n")
@@ -214,8 +214,8 @@ def run_flow(call):
     _quiet_prefect_console()
     from contextlib import nullcontext
 
+    from cli.progress import ConsoleProgress
     from flows.server import prefect_server, running_served
-    from opt2vla.cli.progress import ConsoleProgress
 
     if not os.environ.get("PREFECT_API_URL") and (served := running_served(PREFECT_HOME)):
         os.environ["PREFECT_API_URL"] = served

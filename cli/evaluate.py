@@ -11,7 +11,7 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from opt2vla.cli.common import (
+from cli.common import (
     DEFAULT_STORE,
     RUNS,
     EndpointOption,
@@ -29,7 +29,7 @@ from opt2vla.cli.common import (
     eval_app,
     print_error,
 )
-from opt2vla.cli.progress import ConsoleProgress
+from cli.progress import ConsoleProgress
 from schemas.errors import ConfigError
 from storage.paths import check_writable
 

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from opt2vla.cli.common import DEFAULT_STORE, EndpointOption, StoreOption, app, console, open_checked_store
+from cli.common import DEFAULT_STORE, EndpointOption, StoreOption, app, console, open_checked_store
 from schemas.errors import ConfigError
 from storage.paths import check_writable
 
