@@ -28,6 +28,7 @@ from cli.common import (
     console,
     eval_app,
     print_error,
+    run_flow,
 )
 from cli.progress import ConsoleProgress
 from schemas.errors import ConfigError
@@ -162,6 +163,37 @@ def eval_vla(
     console.print(f"written to {out_dir}/: closed_loop.json, closed_loop_tracking.json, closed_loop.md, "
                   "closed_loop_episodes.json, closed_loop_failures.json/.png, closed_loop_heatmaps.png, "
                   "provenance.json, mcap/")
+
+
+@eval_app.command("paper")
+def eval_paper(
+    preset: PresetOption = "bench",
+    release: TrainedOnOption = None,
+    scenes: Annotated[int, typer.Option(min=1, help="scenes per skill (the paper's 10)")] = 10,
+    store: StoreOption = DEFAULT_STORE,
+    s3_endpoint_url: EndpointOption = None,
+    out: Annotated[Path | None, typer.Option(help=(
+        "output folder; default .runs/paper-PRESET (ignored by git: name results/paper to commit)"))] = None,
+) -> None:
+    """The paper's comparison in one folder: every planner the preset lists (bench: C0-C8, C4 / C6 / C7 at three
+    training seeds) trained where missing (cached; 12-18 min each on 2 cores), then every row scored in closed loop
+    on the same release with the same students (`oracle`, `oracle_teacher`, C0-C8 with their seeds pooled,
+    `C7_teacher`): Tables II-IV with Wilson intervals, the mean and spread over seeds, and the paper's orderings
+    paired over the same episodes. A rerun resumes from what is trained and scored.
+
+    Example: opt2vla eval paper --preset bench --out results/paper"""
+    out_dir, url = checked_vla_inputs(None, out or RUNS / f"paper-{preset}", store, s3_endpoint_url)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+    def call():
+        from flows.vla_evaluation import paper_comparison
+
+        return paper_comparison(preset=preset, store=url, release=release, scenes=scenes, out=str(out_dir))
+
+    run_flow(call)
+    print((out_dir / "closed_loop.md").read_text())
+    console.print(f"written to {out_dir}/: closed_loop.json (seeds pooled), closed_loop_orderings.json, "
+                  "closed_loop.md, closed_loop_episodes.json (per seed), figures, provenance.json, mcap/")
 
 
 @app.command("score")

@@ -69,3 +69,11 @@ deployments:
       preset: local
       store: .factory/store
     work_pool: {name: factory}
+
+  - name: paper_comparison
+    entrypoint: flows/vla_evaluation.py:paper_comparison
+    description: "The paper's comparison on one release: every planner and seed trained where missing, then every row scored."
+    parameters:
+      preset: local
+      store: .factory/store
+    work_pool: {name: factory}

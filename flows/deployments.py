@@ -9,7 +9,7 @@ from flows.fct_training import fct_training
 from flows.release import release
 from flows.rollouts import rollouts
 from flows.to_generation import to_generation
-from flows.vla_evaluation import vla_evaluation
+from flows.vla_evaluation import paper_comparison, vla_evaluation
 from flows.vla_training import vla_training
 
 DESCRIPTIONS = {
@@ -19,6 +19,8 @@ DESCRIPTIONS = {
     release: "The versioned dataset release: LeRobot v3.0, GR00T v2.1, MCAP, card.",
     vla_training: "The VLA planner variants (C0-C8) fine-tuned on a release (frozen features cached).",
     vla_evaluation: "Closed-loop VLA + FCT evaluation with the paper's protocol (Tables II-IV, oracles).",
+    paper_comparison: "The paper's comparison on one release: every planner and seed trained where missing, then "
+                      "every row scored (Tables II-IV with intervals and paired tests).",
 }
 
 

@@ -12,7 +12,6 @@ from flows.params import DEFAULT_STORE, Preset, Store
 from opt2vla import progress
 from schemas.artifacts import ArtifactRef
 from schemas.presets import get_preset
-from schemas.vla import variant_spec
 from storage import open_store
 from storage.releases import resolve_release
 from tasks.vla import compute_release_features, train_vla
@@ -26,17 +25,16 @@ VlaVariants = Annotated[list[str] | None, Field(description="C0-C8; default: the
 @flow(name="vla_training", log_prints=True)
 def vla_training(preset: Preset = "local", store: Store = DEFAULT_STORE, release: ReleaseSpec = None,
                  variants: VlaVariants = None) -> dict[str, ArtifactRef]:
-    """Features once per release (cached), then one training per variant, one after another (each uses both
-    cores). Returns the features and every variant's artifact."""
+    """Features once per release (cached), then one training per planner, one after another (each uses both
+    cores): every variant asked for, at each of its training seeds (``VlaTrainingConfig.seeds``: ``C7``, ``C7@1``,
+    …). Returns the features and every planner's artifact."""
     settings = get_preset(preset)
-    names = variants or list(settings.vla.variants)
-    for name in names:
-        variant_spec(name)
+    runs = settings.vla.runs(variants)
     record = resolve_release(open_store(store), release or settings.release.name)
     features = compute_release_features(record, settings.vla.model, store, settings.seed,
                                         settings.vla.torch_threads)
     refs = {"features": features}
-    for variant in names:
-        refs[variant] = train_vla(variant, settings.vla, record, features, store)
-        progress.step(f"{variant}: {refs[variant].digest[:12]}: {progress.summary_text(refs[variant].summary)}")
+    for run in runs:
+        refs[run] = train_vla(run, settings.vla, record, features, store)
+        progress.step(f"{run}: {refs[run].digest[:12]}: {progress.summary_text(refs[run].summary)}")
     return refs

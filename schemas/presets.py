@@ -91,6 +91,9 @@ _BENCH_EPISODES = 60
 # `make factory`; bench: all nine variants; paper: the paper's 40 000-step checkpoint.
 _LOCAL_VLA_STEPS = 1000
 _BENCH_VLA_STEPS = 3000
+_COMPARED_SEEDS = {"C4": 3, "C6": 3, "C7": 3}
+"""Three training seeds for the rows whose order the paper's comparison turns on (concatenation, token, token + aux),
+one for the others."""
 
 PRESETS: dict[str, Preset] = {
     "smoke": Preset(name="smoke", to_generation=_to(  # the shortest references (one double stroke, 2 s holds)
@@ -102,8 +105,8 @@ PRESETS: dict[str, Preset] = {
                                 init_noise_std=_FINE_TUNE_STD),
         rollouts=RolloutConfig(episodes=2, episodes_per_shard=2, simulations_per_batch=2, recorder="teacher"),
         release=ReleaseConfig(name="g1-force-smoke"),
-        vla=VlaTrainingConfig(steps=4, batch_size=4, eval_every=2, model=VlaModelConfig(width=32, heads=2,
-                                                                                        dit_layers=2))),
+        vla=VlaTrainingConfig(steps=4, batch_size=4, eval_every=2, seeds={"C7": 2},  # a second seed: the path tested
+                              model=VlaModelConfig(width=32, heads=2, dit_layers=2))),
     "local": Preset(name="local", to_generation=_to(
         WipeGrid(forces_n=_LOCAL_FORCES, table_heights_m=(0.66, 0.67, 0.68)),
         ShelfPushGrid(forces_n=_LOCAL_FORCES, box_offsets_m=((0.0, 0.0), (0.03, 0.0), (0.0, 0.03), (-0.02, -0.02))),
@@ -122,7 +125,7 @@ PRESETS: dict[str, Preset] = {
         rollouts=RolloutConfig(episodes=_BENCH_EPISODES, episodes_per_shard=5, simulations_per_batch=5,
                                recorder="FCT"),
         release=ReleaseConfig(name="g1-force-bench"),
-        vla=VlaTrainingConfig(variants=tuple(VARIANTS), steps=_BENCH_VLA_STEPS)),
+        vla=VlaTrainingConfig(variants=tuple(VARIANTS), steps=_BENCH_VLA_STEPS, seeds=_COMPARED_SEEDS)),
     "paper": Preset(name="paper", to_generation=_to(
         WipeGrid(forces_n=_PAPER_FORCES, table_heights_m=(0.66, 0.665, 0.67, 0.675, 0.68),
                  stroke_angles_deg=(-25.0, -12.5, 0.0, 12.5, 25.0)),
@@ -131,7 +134,8 @@ PRESETS: dict[str, Preset] = {
                                                                    for dy in (-0.02, 0.0, 0.02))),
     ), fct_training=PPOSettings(num_envs=4096, iterations=5000),
         rollouts=RolloutConfig(episodes=3000, episodes_per_shard=50, simulations_per_batch=25),
-        release=ReleaseConfig(name="g1-force"), vla=VlaTrainingConfig(variants=tuple(VARIANTS), steps=40_000)),
+        release=ReleaseConfig(name="g1-force"),
+        vla=VlaTrainingConfig(variants=tuple(VARIANTS), steps=40_000, seeds=_COMPARED_SEEDS)),
 }
 
 

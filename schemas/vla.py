@@ -83,11 +83,37 @@ class VlaTrainingConfig(BaseModel):
     torch_threads: int = Field(2, ge=1, description="torch threads of the features step and of each training (they "
                                "run one at a time and use both cores)")
     model: VlaModelConfig = VlaModelConfig()
+    seeds: dict[str, int] = Field(default_factory=dict, description=(
+        "training seeds per variant (default one: ``seed``); a variant with n trains seed, seed + 1, … as rows "
+        "``C7``, ``C7@1``, …, and the closed loop reports the mean over them"))
 
     def artifact_config(self, variant: str) -> dict:
         """The config a variant's ``vla_training`` artifact is keyed on (``tasks/vla.py``): these settings without
-        the list of variants, plus the variant."""
-        return {"variant": variant, **self.model_dump(mode="json", exclude={"variants"})}
+        the lists of variants and seeds, plus the variant."""
+        return {"variant": variant, **self.model_dump(mode="json", exclude={"variants", "seeds"})}
+
+    def runs(self, variants: tuple[str, ...] | list[str] | None = None) -> list[str]:
+        """Every planner to train and score, as its row name: ``C7`` trained with ``seed``, ``C7@1``, ``C7@2`` …
+        with the further seeds ``seeds`` asks of it."""
+        names = []
+        for variant in variants or self.variants:
+            variant_spec(variant)
+            names += [variant, *(f"{variant}@{self.seed + k}" for k in range(1, self.seeds.get(variant, 1)))]
+        return names
+
+    def run(self, name: str) -> tuple[str, VlaTrainingConfig]:
+        """A row name of :meth:`runs` -> its variant and these settings with its training seed."""
+        variant, _, seed = name.partition("@")
+        variant_spec(variant)
+        return variant, self if not seed else self.model_copy(update={"seed": int(seed)})
+
+    @field_validator("seeds")
+    @classmethod
+    def _known_seeded(cls, seeds: dict[str, int]) -> dict[str, int]:
+        for name, count in seeds.items():
+            if name not in VARIANTS or count < 1:
+                raise ValueError(f"seeds: {name!r}: {count} (allowed: a variant of {', '.join(VARIANTS)} and >= 1)")
+        return seeds
 
     @field_validator("variants")
     @classmethod

@@ -32,8 +32,11 @@ def features_artifact(release: dict, model: VlaModelConfig) -> StageArtifact:
     return StageArtifact(FEATURES_STAGE, _features_config(model), {"release": release["digest"]})
 
 
-def training_artifact(variant: str, config: VlaTrainingConfig, release: dict, features: ArtifactRef) -> StageArtifact:
-    return StageArtifact(TRAINING_STAGE, config.artifact_config(variant),
+def training_artifact(run: str, config: VlaTrainingConfig, release: dict, features: ArtifactRef) -> StageArtifact:
+    """The artifact of one planner: ``run`` is a variant, or a variant and its training seed (``C7@1``,
+    ``VlaTrainingConfig.runs``)."""
+    variant, seeded = config.run(run)
+    return StageArtifact(TRAINING_STAGE, seeded.artifact_config(variant),
                          {"release": release["digest"], FEATURES_STAGE: features.digest})
 
 
@@ -67,14 +70,15 @@ def compute_release_features(release: dict, model: VlaModelConfig, store_url: st
     return artifact.ref(writer.manifest, store_url)
 
 
-@task(name="vla-training", task_run_name="train VLA {variant}")
-def train_vla(variant: str, config: VlaTrainingConfig, release: dict, features: ArtifactRef,
+@task(name="vla-training", task_run_name="train VLA {run}")
+def train_vla(run: str, config: VlaTrainingConfig, release: dict, features: ArtifactRef,
               store_url: str) -> ArtifactRef:
-    """One variant on the release's cached features; the artifact holds ``policy/`` (LeRobot's
-    ``save_pretrained``), the curves (JSON, PNG) and the offline metrics of the held-out episodes. The store is asked
-    before the training code is imported (torch, LeRobot, transformers: seconds), so a cache hit answers at once."""
-    artifact = training_artifact(variant, config, release, features)
-    found = artifact.existing(store_url, announce=variant)
+    """One planner (a variant at one training seed) on the release's cached features; the artifact holds
+    ``policy/`` (LeRobot's ``save_pretrained``), the curves (JSON, PNG) and the offline metrics of the held-out
+    episodes. The store is asked before the training code is imported (torch, LeRobot, transformers: seconds), so a
+    cache hit answers at once."""
+    artifact = training_artifact(run, config, release, features)
+    found = artifact.existing(store_url, announce=run)
     if found is not None:
         return found
     from opt2vla.vla.features import decode_frames, load_features
@@ -82,7 +86,8 @@ def train_vla(variant: str, config: VlaTrainingConfig, release: dict, features: 
     from opt2vla.vla.threads import torch_threads
     from opt2vla.vla.training import save_trained, train_variant
 
-    progress.step(f"{TRAINING_STAGE}: training {variant} ({config.steps} steps, batch {config.batch_size}) on "
+    variant, config = config.run(run)
+    progress.step(f"{TRAINING_STAGE}: training {run} ({config.steps} steps, batch {config.batch_size}) on "
                   f"{release['name']}@{release['version']}")
     store = open_store(store_url)
     with scratch_folder() as tmp:
@@ -96,24 +101,25 @@ def train_vla(variant: str, config: VlaTrainingConfig, release: dict, features: 
         with artifact.writer(store_url, config.seed) as writer:
             for path in sorted(p for p in out.rglob("*") if p.is_file()):
                 writer.add_file(path.relative_to(out).as_posix(), path)
-            writer.summary.update({"variant": variant, "steps": config.steps,
+            writer.summary.update({"variant": variant, "seed": config.seed, "steps": config.steps,
                                    "final_flow_loss": trained.curves["flow_loss"][-1], **trained.offline})
     return artifact.ref(writer.manifest, store_url)
 
 
-def trained_variant(preset_name: str, store_url: str, release: dict, variant: str) -> tuple[ArtifactRef, ArtifactRef]:
-    """The stored features and trained ``variant`` of the preset on ``release``; a ConfigError naming the command
-    that trains it when either is missing."""
+def trained_variant(preset_name: str, store_url: str, release: dict, run: str) -> tuple[ArtifactRef, ArtifactRef]:
+    """The stored features and trained planner ``run`` (a variant, or ``C7@1``) of the preset on ``release``; a
+    ConfigError naming the command that trains it when either is missing."""
     from schemas.errors import ConfigError
     from schemas.presets import get_preset
 
     config = get_preset(preset_name).vla
     features = features_artifact(release, config.model).existing(store_url)
-    ref = None if features is None else training_artifact(variant, config, release, features).existing(store_url)
+    ref = None if features is None else training_artifact(run, config, release, features).existing(store_url)
     if ref is None:
         spec = f"{release['name']}@{release['version']}"
-        raise ConfigError(f"no trained VLA {variant} on {spec} for preset {preset_name!r} in {store_url}: run "
-                          f"`opt2vla stage vla --preset {preset_name} --release {spec} --variant {variant}` first")
+        raise ConfigError(f"no trained VLA {run} on {spec} for preset {preset_name!r} in {store_url}: run "
+                          f"`opt2vla stage vla --preset {preset_name} --release {spec} --variant "
+                          f"{run.partition('@')[0]}` first")
     return features, ref
 
 
@@ -129,7 +135,7 @@ def offline_results(preset_name: str, store_url: str, release_spec: str | None, 
     release = resolve_release(open_store(store_url), release_spec or preset.release.name)
     spec = f"{release['name']}@{release['version']}"
     table, digests = {}, {}
-    for variant in variants or list(preset.vla.variants):
+    for variant in preset.vla.runs(variants):
         features, ref = trained_variant(preset_name, store_url, release, variant)
         keys = ("ee_error_cm", "force_mae_n", "band_agreement", "validation_episodes")
         table[variant] = {k: ref.summary[k] for k in keys} | {"train_steps": ref.summary["steps"]}

@@ -29,7 +29,7 @@ from opt2vla.evaluation.closed_loop_report import (
 from opt2vla.evaluation.commanded_teacher import commanded_teacher_actor
 from opt2vla.evaluation.protocol import EpisodeScore, score_episode
 from opt2vla.evaluation.scenes import INFERENCE_SEED, SCENES_PER_SKILL, SIMULATOR_SEED, scene_set
-from opt2vla.evaluation.uncertainty import as_json, ordering_tests
+from opt2vla.evaluation.uncertainty import as_json, ordering_tests, pool_seeds
 from opt2vla.provenance import stage_version
 from schemas.control import Variant
 from schemas.errors import ConfigError
@@ -128,7 +128,7 @@ def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, var
     preset = get_preset(preset_name)
     store = open_store(store_url)
     release = None if oracles_only else resolve_release(store, release_spec or preset.release.name)
-    variants = [] if oracles_only else list(variants or preset.vla.variants)
+    variants = [] if oracles_only else preset.vla.runs(variants)  # each variant at each of its training seeds
     scores: Scores = {}
     mcap_dir = out_dir / MCAP_DIR if mcap else None
     if mcap_dir is not None:
@@ -169,9 +169,10 @@ def evaluate_vla(preset_name: str, store_url: str, release_spec: str | None, var
         {row: {skill: {band: [asdict(s) | {"joint": s.joint} for s in b] for band, b in by_band.items()}
                for skill, by_band in by_skill.items()} for row, by_skill in scores.items()}))
     (out_dir / "closed_loop_failures.json").write_text(json.dumps(
-        {row: failure_breakdown(scores, row) for row in scores}, indent=1))
-    plot_heatmaps(scores, out_dir / "closed_loop_heatmaps.png")
-    plot_failure_flow(scores, out_dir / "closed_loop_failures.png")
+        {row: failure_breakdown(scores, row) for row in scores}, indent=1))  # per planner and seed
+    pooled = pool_seeds(scores)[0]
+    plot_heatmaps(pooled, out_dir / "closed_loop_heatmaps.png")
+    plot_failure_flow(pooled, out_dir / "closed_loop_failures.png")
     diagnosed = DIAGNOSED_ROW if DIAGNOSED_ROW in scores else next(iter(variants), None)
     if mcap_dir is not None and diagnosed is not None:
         files, missing = diagnosis_logs(mcap_dir, diagnosed, scores)

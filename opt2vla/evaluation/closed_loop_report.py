@@ -25,7 +25,7 @@ from opt2vla.evaluation.protocol import (  # noqa: E402
     tracking_errors,
 )
 from opt2vla.evaluation.score import palm_error_series, palm_force_series  # noqa: E402
-from opt2vla.evaluation.uncertainty import PairedTest, wilson_interval  # noqa: E402
+from opt2vla.evaluation.uncertainty import PairedTest, pool_seeds, wilson_interval  # noqa: E402
 from opt2vla.skills import get_skill  # noqa: E402
 from opt2vla.skills.success import evaluated_hands  # noqa: E402
 
@@ -58,24 +58,31 @@ def _rates(scores: list[EpisodeScore]) -> dict:
 
 def closed_loop_table(scores: Scores) -> dict:
     """``{row: {skill: {gentle|firm|strong|avg: {task, band, joint, joint_ci95, ...}}, "overall": {...}}}``
-    (``joint_ci95``: the Wilson 95 % interval, ``uncertainty.wilson_interval``)."""
+    (``joint_ci95``: the Wilson 95 % interval, ``uncertainty.wilson_interval``), a planner's training seeds pooled
+    (``uncertainty.pool_seeds``): its ``overall`` says how many it pools (``seeds``) and, with several, each seed's
+    joint rate (``joint_by_seed``) and their standard deviation (``joint_std``)."""
+    pooled_scores, runs = pool_seeds(scores)
     table: dict = {}
-    for row, by_skill in scores.items():
+    for row, by_skill in pooled_scores.items():
         everything = []
         for skill, by_band in by_skill.items():
             cells = {band: _rates(s) for band, s in by_band.items()}
             pooled = [s for band_scores in by_band.values() for s in band_scores]
             table.setdefault(row, {})[skill] = cells | {"avg": _rates(pooled)}
             everything += pooled
-        table[row]["overall"] = _rates(everything)
+        overall = table[row]["overall"] = _rates(everything) | {"seeds": len(runs[row])}
+        if len(runs[row]) > 1:
+            by_seed = {m: success_rates([s for b in scores[m].values() for e in b.values() for s in e]).joint
+                       for m in runs[row]}
+            overall |= {"joint_by_seed": by_seed, "joint_std": float(np.std(list(by_seed.values())))}
     return table
 
 
 def tracking_table(scores: Scores) -> dict:
     """Table IV: ``{row: {skill | "overall": {mae_n, mean_force_error_n, episodes}}}`` over the episodes with a
-    window."""
+    window, a planner's training seeds pooled."""
     table: dict = {}
-    for row, by_skill in scores.items():
+    for row, by_skill in pool_seeds(scores)[0].items():
         per_skill = {skill: tracking_errors([s for b in by_band.values() for s in b])
                      for skill, by_band in by_skill.items()}
         per_skill["overall"] = overall_tracking_errors(list(per_skill.values()))
@@ -108,8 +115,9 @@ def markdown(table: dict, tracking: dict, tests: Sequence[PairedTest] = ()) -> s
     for row, by_skill in table.items():
         overall = by_skill["overall"]
         low, high = overall["joint_ci95"]
+        seeds = f" ({overall['seeds']} seeds, ± {_pct(overall['joint_std'])})" if "joint_std" in overall else ""
         lines.append(f"| {row} | " + " | ".join(_pct(by_skill[s]["avg"]["joint"]) for s in skills)
-                     + f" | {_pct(overall['joint'])} | {_pct(low)}–{_pct(high)} | {overall['episodes']} |")
+                     + f" | {_pct(overall['joint'])}{seeds} | {_pct(low)}–{_pct(high)} | {overall['episodes']} |")
     lines += ["", "### Per prompt (task / + band / joint, %), Table III", "",
               "| Row | Task | Gentle | Firm | Strong | Avg. |", "|---|---|---|---|---|---|"]
     for row, by_skill in table.items():

@@ -5,6 +5,10 @@ Intervals are Wilson score intervals (``scipy.stats.binomtest``): right at 0 % a
 of a row, where the normal approximation is not. They treat episodes as independent; the three prompts of a scene
 share its reset, so they are slightly narrow where a scene decides all three.
 
+A planner trained at several seeds (rows ``C7``, ``C7@1``, …) is one row over all its seeds' episodes
+(:func:`pool_seeds`): its rate is the mean over seeds and its interval counts every episode, so it does not include
+the spread between seeds (``joint_std`` beside it does).
+
 Orderings are tested on the episodes both rows ran (same skill, prompt and scene: the protocol gives every row the
 same episode list, ``tasks/vla_evaluation.py``) with the exact McNemar test: under "no difference" the discordant
 pairs split 50 : 50, a two-sided binomial test on them. Concordant pairs carry no information about the order.
@@ -81,6 +85,25 @@ def paired_test(better: str, worse: str, claim: str, a: Sequence[bool], b: Seque
 Scores = dict[str, dict[str, dict[str, list["EpisodeScore"]]]]
 
 
+SEED_MARK = "@"
+"""A planner row trained with a further seed: ``C7@1`` (``VlaTrainingConfig.runs``); ``C7`` is its first seed."""
+
+
+def pool_seeds(scores: Scores) -> tuple[Scores, dict[str, list[str]]]:
+    """Each planner scored at several training seeds (``C7``, ``C7@1``, ``C7@2``) as one row ``C7`` over all their
+    episodes, seed after seed (every seed scores the same episode list, so its rates are the means over the seeds, and
+    a paired test against another pooled row pairs seed with seed; against a one-seed row, its first seed); the other
+    rows as they are. Returns the pooled scores and, per pooled row, the rows it pools."""
+    runs: dict[str, list[str]] = {}
+    for row in scores:
+        runs.setdefault(row.partition(SEED_MARK)[0], []).append(row)
+    pooled: Scores = {}
+    for base, members in runs.items():
+        pooled[base] = {skill: {band: [s for m in members for s in scores[m][skill][band]] for band in by_band}
+                        for skill, by_band in scores[members[0]].items()}
+    return pooled, runs
+
+
 def _paired_outcomes(scores: Scores, x: str, y: str, outcome: Callable[[EpisodeScore], bool]
                      ) -> tuple[list[bool], list[bool]]:
     """The outcomes of rows ``x`` and ``y`` on the (skill, prompt, scene) episodes both ran."""
@@ -95,9 +118,11 @@ def _paired_outcomes(scores: Scores, x: str, y: str, outcome: Callable[[EpisodeS
 
 
 def ordering_tests(scores: Scores, orderings: Sequence[tuple[str, str, str]] = PAPER_ORDERINGS) -> list[PairedTest]:
-    """The paired test of every ordering whose two rows were both scored."""
-    return [paired_test(x, y, claim, *_paired_outcomes(scores, x, y, lambda s: s.joint))
-            for x, y, claim in orderings if x in scores and y in scores]
+    """The paired test of every ordering whose two rows were both scored, each planner's seeds pooled
+    (:func:`pool_seeds`)."""
+    pooled = pool_seeds(scores)[0]
+    return [paired_test(x, y, claim, *_paired_outcomes(pooled, x, y, lambda s: s.joint))
+            for x, y, claim in orderings if x in pooled and y in pooled]
 
 
 def as_json(tests: Sequence[PairedTest]) -> list[dict]:

@@ -1,5 +1,6 @@
 """Intervals and paired tests: Wilson intervals with their known values, the exact McNemar test on discordant pairs,
-pairing by (skill, prompt, scene), and the committed v5 comparison read back as the README states it."""
+pairing by (skill, prompt, scene), a planner's training seeds pooled into one row, and the committed v5 comparison
+read back as the README states it."""
 
 from __future__ import annotations
 
@@ -52,6 +53,46 @@ def test_orderings_pair_the_same_scene_and_prompt_and_skip_missing_rows() -> Non
     assert table["C7"]["overall"]["joint_ci95"] == pytest.approx(list(wilson_interval(3, 5)))
     text = markdown(table, tracking_table(scores), ordering_tests(scores))
     assert "95 % CI (Wilson)" in text and "C6 > C4 (torque as a token" in text
+
+
+def test_a_planners_seeds_pool_into_one_row_whose_rate_is_their_mean() -> None:
+    win, lose = _score(True, True, True), _score(False, False, False)
+
+    def prompts(episodes: list) -> dict:
+        return {"wipe": {band: episodes for band in ("gentle", "firm", "strong")}}
+
+    scores = {"C7": prompts([win, win, lose, lose]),  # seed 0: 50 %
+              "C7@1": prompts([win, win, win, lose]),  # seed 1: 75 %
+              "C7@2": prompts([win, lose, lose, lose]),  # seed 2: 25 %
+              "C6": prompts([lose, lose, lose, lose]), "C0": prompts([lose, win, lose, lose])}
+    table = closed_loop_table(scores)
+    overall = table["C7"]["overall"]
+    assert set(table) == {"C7", "C6", "C0"}
+    assert overall["joint"] == pytest.approx(0.5) and overall["seeds"] == 3 and overall["episodes"] == 36
+    assert overall["joint_by_seed"] == {"C7": 0.5, "C7@1": 0.75, "C7@2": 0.25}
+    assert overall["joint_std"] == pytest.approx(0.2041, abs=1e-4)
+    assert overall["joint_ci95"] == pytest.approx(list(wilson_interval(18, 36)))
+    assert table["C6"]["overall"]["seeds"] == 1 and "joint_std" not in table["C6"]["overall"]
+    tests = {(t.better, t.worse): t for t in ordering_tests(scores)}
+    assert tests["C7", "C6"].episodes == 12  # against a one-seed row: the first seed's episodes
+    assert (tests["C7", "C0"].better_only, tests["C7", "C0"].worse_only) == (3, 0)
+    both = ordering_tests({**scores, "C6@1": scores["C6"], "C6@2": scores["C6"]})
+    assert next(t for t in both if t.worse == "C6").episodes == 36  # two pooled rows: seed with seed
+    assert "50.0 (3 seeds, ± 20.4)" in markdown(table, tracking_table(scores))
+
+
+def test_the_preset_lists_each_planner_at_its_training_seeds() -> None:
+    from schemas.presets import get_preset
+
+    bench = get_preset("bench").vla
+    assert bench.runs(["C0", "C7"]) == ["C0", "C7", "C7@1", "C7@2"]
+    assert len(bench.runs()) == 9 + 2 * 3  # C0-C8, two more seeds of C4, C6 and C7
+    variant, seeded = bench.run("C7@2")
+    assert (variant, seeded.seed) == ("C7", 2) and bench.run("C7")[1] is bench
+    assert bench.artifact_config("C7") == bench.model_copy(update={"seeds": {}}).artifact_config("C7")  # same digest
+    assert seeded.artifact_config("C7") != bench.artifact_config("C7")
+    with pytest.raises(ValueError, match="seeds"):
+        type(bench)(seeds={"C9": 2})
 
 
 def test_scores_round_trip_through_the_episodes_file(tmp_path) -> None:

@@ -16,7 +16,8 @@ from pathlib import Path
 
 from flows.server import free_port
 
-DEPLOYMENTS = {"factory", "to_generation", "fct_training", "rollouts", "release", "vla_training", "vla_evaluation"}
+DEPLOYMENTS = {"factory", "to_generation", "fct_training", "rollouts", "release", "vla_training", "vla_evaluation",
+               "paper_comparison"}
 
 
 @dataclass(frozen=True)

@@ -217,7 +217,7 @@ def test_the_stores_report_opens_in_the_browser_without_errors(browser, factory_
     browser.refresh()
     text = browser.find_element(By.TAG_NAME, "body").text
     for heading in ("TO reference libraries (3)", "Force-tracking controllers (3)", "Dataset releases (1)",
-                    "VLA planners (2)", "g1-force-smoke@v1"):
+                    "VLA planners (3)", "g1-force-smoke@v1"):
         assert heading in text
     broken = browser.execute_script(
         "return Array.from(document.images).filter(i => !i.complete || i.naturalWidth === 0).map(i => i.src)")

@@ -43,14 +43,18 @@ def test_stage_vla_trains_each_variant_once_and_caches(prefect_api, tmp_path: Pa
     assert first.returncode == 0, first.stderr[-3000:]
     store = open_store(store_url)
     [features] = list_artifacts(store, "vla_features")
-    trained = {m["summary"]["variant"]: m for m in list_artifacts(store, "vla_training")}
-    assert sorted(trained) == ["C0", "C7"] and features["summary"]["frames"] == 120
+    trained = {(m["summary"]["variant"], m["summary"]["seed"]): m for m in list_artifacts(store, "vla_training")}
+    assert sorted(trained) == [("C0", 0), ("C7", 0), ("C7", 1)] and features["summary"]["frames"] == 120  # C7: 2 seeds
+    seeds = [fetch_artifact(store, "vla_training", trained["C7", k]["digest"], tmp_path / f"s{k}") for k in (0, 1)]
+    weights = [Opt2VlaPolicy.from_pretrained(f / "policy").state_dict()["vision_proj.weight"] for f in seeds]
+    assert not torch.equal(*weights)  # another training seed: other weights
+    trained = {"C0": trained["C0", 0], "C7": trained["C7", 0], "C7@1": trained["C7", 1]}
     assert all(m["upstream"]["vla_features"] == features["digest"] for m in trained.values())
 
     again = _stage(args, env)
     assert again.returncode == 0, again.stderr[-3000:]
-    assert again.stderr.count("cache hit") + again.stdout.count("cache hit") == 3
-    assert len(list_artifacts(store, "vla_training")) == 2
+    assert again.stderr.count("cache hit") + again.stdout.count("cache hit") == 4
+    assert len(list_artifacts(store, "vla_training")) == 3
 
     folder = fetch_artifact(store, "vla_training", trained["C7"]["digest"], tmp_path / "c7")
     assert {"policy/config.json", "policy/model.safetensors", "curves.json", "curves.png", "offline.json"} <= {
@@ -67,7 +71,7 @@ def test_stage_vla_trains_each_variant_once_and_caches(prefect_api, tmp_path: Pa
                                   *args], env=env, capture_output=True, text=True, timeout=300)
     assert offline_run.returncode == 0, offline_run.stderr[-2000:]
     table = json.loads((tmp_path / "res" / "vla_offline.json").read_text())
-    assert sorted(table) == ["C0", "C7"] and table["C7"]["train_steps"] == 4
+    assert sorted(table) == ["C0", "C7", "C7@1"] and table["C7"]["train_steps"] == 4
     assert table["C7"]["force_mae_n"] == offline["force_mae_n"]
     provenance = json.loads((tmp_path / "res" / "vla_provenance.json").read_text())
     assert provenance["vla_training"]["C7"] == trained["C7"]["digest"]
