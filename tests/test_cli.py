@@ -22,7 +22,7 @@ HELP_COMMANDS = [[], ["scene"], ["scene", "render"], ["robot", "check"], ["bench
                  ["stage", "rollouts"], ["stage", "release"], ["eval", "forces"], ["dataset", "list"],
                  ["dataset", "info"], ["dataset", "pull"], ["dataset", "verify"], ["dataset", "diff"],
                  ["artifacts", "fetch"], ["stage", "vla"], ["score"], ["bench", "vla"], ["eval", "vla-offline"],
-                 ["eval", "vla"], ["artifacts", "put"]]
+                 ["eval", "vla"], ["artifacts", "put"], ["eval", "paper"], ["eval", "compare"]]
 
 
 @pytest.mark.parametrize("command", HELP_COMMANDS)
@@ -115,7 +115,8 @@ def test_dataset_info_and_diff_report_counts_config_and_schema(tmp_path):
 
 @pytest.mark.parametrize(("command", "folder"), [(["eval", "forces", "--no-students"], ".runs/eval-smoke"),
                                                  (["eval", "vla-offline"], ".runs/vla-offline-smoke"),
-                                                 (["eval", "vla"], ".runs/vla-smoke")])
+                                                 (["eval", "vla"], ".runs/vla-smoke"),
+                                                 (["eval", "paper"], ".runs/paper-smoke")])
 def test_evaluations_write_into_the_ignored_run_folder_unless_out_is_given(tmp_path, command, folder):
     (tmp_path / ".runs").write_text("a file where the run folder would be: the default is refused, naming it")
     done = subprocess.run([*CLI, *command, "--preset", "smoke", "--store", str(tmp_path / "s")], cwd=tmp_path,
