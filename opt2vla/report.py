@@ -103,7 +103,6 @@ def _yields(summary: dict) -> str:
 
 def _thumbnails(store: ObjectStore, out: Path, manifest: dict, spec: str) -> str:
     """The middle frame of the first episode of each skill (from the GR00T export's per-episode videos)."""
-    import av
     from PIL import Image
 
     key = f"{artifact_prefix(manifest['stage'], manifest['digest'])}/"
@@ -122,14 +121,27 @@ def _thumbnails(store: ObjectStore, out: Path, manifest: dict, spec: str) -> str
         picture = Path("release") / manifest["digest"][:12] / f"frame_{skill}.jpg"
         with tempfile.TemporaryDirectory() as tmp:
             store.get_file(f"{key}{video}", Path(tmp) / "episode.mp4")
-            with av.open(str(Path(tmp) / "episode.mp4")) as container:
-                decoded = [frame.to_ndarray(format="rgb24") for frame in container.decode(video=0)]
+            middle = _middle_frame(Path(tmp) / "episode.mp4")
         (out / picture).parent.mkdir(parents=True, exist_ok=True)
-        Image.fromarray(decoded[len(decoded) // 2]).save(out / picture, quality=85)
+        Image.fromarray(middle).save(out / picture, quality=85)
         caption = f"{skill}, {episode.get('band', '?')}: “{episode.get('prompt', '')}”"
         figures.append(f"<figure><img src='{picture.as_posix()}' alt='{html.escape(skill)} chest camera'>"
                        f"<figcaption>{html.escape(caption)}</figcaption></figure>")
     return f"<h3>Chest camera, {html.escape(spec)}</h3>{''.join(figures)}" if figures else ""
+
+
+def _middle_frame(video: Path):
+    """The middle frame of a video as RGB: its packets counted first, then decoded only up to that frame (a 15 s
+    episode holds ~750 frames, 170 MB decoded)."""
+    import av
+
+    with av.open(str(video)) as container:
+        count = sum(1 for packet in container.demux(video=0) if packet.size)
+    with av.open(str(video)) as container:
+        for index, frame in enumerate(container.decode(video=0)):
+            if index == count // 2:
+                return frame.to_ndarray(format="rgb24")
+    raise ValueError(f"{video} has no decodable frame")
 
 
 def preset_label(manifest: dict) -> str:
