@@ -20,6 +20,7 @@ from cli.common import (
     open_checked_store,
     stdout,
 )
+from opt2vla.progress import summary_text
 from storage.paths import check_writable
 
 
@@ -50,8 +51,7 @@ def artifacts_list(
     for column in ("stage", "digest", "created", "files", "summary"):
         table.add_column(column)
     for m in manifests:
-        summary = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in m["summary"].items())
-        table.add_row(m["stage"], m["digest"][:12], m["created_at"], str(len(m["files"])), summary)
+        table.add_row(m["stage"], m["digest"][:12], m["created_at"], str(len(m["files"])), summary_text(m["summary"]))
     stdout.print(table)
 
 
